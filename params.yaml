@@ -188,6 +188,8 @@ calib:
     splat: footprint
     footprint_margin_px: 0.05
     min_depth_m: 0.0001
+    slope_correction: true
+    slope_edge_rel: 0.05
     bleed_filter: edge
     bleed_kernel: 3
     bleed_gap_abs_m: 0.02
@@ -195,13 +197,13 @@ calib:
     false_error_m: 0.01
   # checkerboard detection, board pose, corner-reprojection refinement
   board:
-    detector: sb
+    detector: classic
     sb_accurate: false
     every_nth: 1
     subpix_window: 5
     max_reproj_px: 0.8
     min_detections: 15
-    refine_reprojection: true
+    refine_reprojection: false
     reproj_loss: 3.0
     reproj_clock: true
   # hand-eye calibration T_c2cb / T_t2m with the clock offset
@@ -229,11 +231,14 @@ calib:
     grid_hz: 100.0
     smooth_s: 0.1
     min_overlap_s: 3.0
-    pair_lags: [1, 2, 4, 8, 16]
+    pair_lags: [1, 8, 16, 32]
+    refine_min_lag: 8
     align: handeye
     refine_window_s: 0.2
     estimate_drift: false
     max_drift: 0.001
+    drift_prior: 0.0001
+    drift_warn_s: 0.002
     max_gap_s: 0.05
     mocap_smooth_s: 0.06
     robust_scale_deg: 0.5

@@ -87,10 +87,16 @@ def test_calibration_session_end_to_end_with_cli(calib_session, tmp_path):
     assert rot_angle_deg(Xe[:3, :3].T @ X[:3, :3]) <= 0.2 and np.linalg.norm(Xe[:3, 3] - X[:3, 3]) <= 0.002
     assert rot_angle_deg(Ze[:3, :3].T @ Z[:3, :3]) <= 0.2 and np.linalg.norm(Ze[:3, 3] - Z[:3, 3]) <= 0.003
     assert abs(d["time_offset_s"] - truth["offset"]) <= 0.002
-    assert d["method"].endswith("+reproj") and d["quality"]["board"]["accepted"] >= 90
+    assert d["method"].endswith("+refine") and d["quality"]["board"]["accepted"] >= 90
     assert d["quality"]["reprojection_rms_px"]["median"] < 0.5
     he = read_calibration(out)
     np.testing.assert_allclose(he["T_c2cb"], Xe)
+    # the corner-reprojection refinement (option) meets the same accuracy
+    p = CalibParams()
+    p = p.model_copy(update={"board": p.board.model_copy(update={"refine_reprojection": True})})
+    res, _ = calibrate_session(root, p)
+    assert res.method.endswith("+reproj")
+    assert rot_angle_deg(res.T_c2cb[:3, :3].T @ X[:3, :3]) <= 0.2 and np.linalg.norm(res.T_c2cb[:3, 3] - X[:3, 3]) <= 0.002
 
 
 def test_too_few_board_detections_is_not_enough_data(tmp_path):

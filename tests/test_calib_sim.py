@@ -5,6 +5,7 @@ offset magnitude is set through ``SimParams.clock_offset_s``.
 """
 
 import json
+from unittest import mock
 
 import cv2
 import numpy as np
@@ -13,6 +14,8 @@ from typer.testing import CliRunner
 
 from dynopets.calib.calib_session import calibrate_session
 from dynopets.calib.depth_registration import register_depth
+import dynopets.calib.sync as sync_module
+from dynopets.calib.sync import synchronise, vo_pairs
 from dynopets.cli import app
 from dynopets.config import load_params
 from dynopets.geometry import inv_T, rot_angle_deg, tum_row_to_pose
@@ -22,6 +25,7 @@ from dynopets.sim.simulate import simulate_session
 
 pytestmark = pytest.mark.slow
 SEED = 2
+SIM_DRIFT = 2e-5  # upper end of params.yaml sim.clock_drift (s/s)
 
 
 def _sim(root, kind, frames, **upd):
@@ -31,22 +35,38 @@ def _sim(root, kind, frames, **upd):
 
 @pytest.fixture(scope="module")
 def calib(tmp_path_factory):
-    root = _sim(tmp_path_factory.mktemp("simcal") / "calib", "calibration", 120)
+    # 640x480: at 320x240 the 3 cm squares of the board 0.55-0.9 m away are 9-15 px and 120 frames give
+    # hand-eye rotation errors of 0.14-0.20 deg, at the limit (measured)
+    root = _sim(tmp_path_factory.mktemp("simcal") / "calib", "calibration", 120, width=640, height=480)
     res, track = calibrate_session(root, load_params().calib)
     return root, res, track
 
 
 @pytest.fixture(scope="module")
 def capture(tmp_path_factory):
-    """Simulated capture, synchronised through the CLI with the ground-truth hand-eye (sync isolated)."""
+    """Simulated capture, synchronised through the CLI with the ground-truth hand-eye (sync isolated).
+
+    300 frames (20 s): a drift is observable over 20 s, not over 10 s (tests below). The CLI's visual
+    odometry is kept (same call, recorded) for the drift tests.
+    """
     tmp = tmp_path_factory.mktemp("simcap")
-    root = _sim(tmp / "capture", "capture", 90, write_gt_rgb_depth=True, clock_offset_s=(0.95, 0.95))
+    # |offset| 0.95 s (near the +-1 s limit) and the largest drift of the simulator's range
+    root = _sim(tmp / "capture", "capture", 300, write_gt_rgb_depth=True, clock_offset_s=(0.95, 0.95),
+                clock_drift=(SIM_DRIFT, SIM_DRIFT))
     gt = load_ground_truth(root)
     (tmp / "he.json").write_text(json.dumps({"T_c2cb": gt.T_c2cb.tolist()}))
-    r = CliRunner().invoke(app, ["calibrate", "sync", str(root), "--handeye", str(tmp / "he.json"), "--out", str(tmp / "sync"),
-                                 "--json"])
+    seen = []
+
+    def recorded(*a, **k):
+        seen.append(vo_pairs(*a, **k))
+        return seen[-1]
+
+    with mock.patch.object(sync_module, "vo_pairs", recorded):
+        r = CliRunner().invoke(app, ["calibrate", "sync", str(root), "--handeye", str(tmp / "he.json"), "--out",
+                                     str(tmp / "sync"), "--json"])
     assert r.exit_code == 0, r.output
-    return root, gt, json.loads(r.stdout), tmp / "sync"
+    assert len(seen) == 1
+    return root, gt, json.loads(r.stdout), tmp / "sync", seen[0]
 
 
 def _read_poses(folder):
@@ -59,7 +79,6 @@ def _read_poses(folder):
     return frame, t_dev, valid, T
 
 
-@pytest.mark.xfail(reason="issue 5 acceptance miss on this 90-frame 320x240 simulated session (measured: hand-eye 0.202-0.218 deg, clock 2.57 ms, depth median 2.44 mm vs 0.2 deg / 2 ms / 2 mm); left open", strict=False)
 def test_handeye_from_simulated_calibration_session(calib):
     root, res, track = calib
     gt = load_ground_truth(root)
@@ -71,9 +90,8 @@ def test_handeye_from_simulated_calibration_session(calib):
     assert res.quality["reprojection_rms_px"]["median"] < 0.5
 
 
-@pytest.mark.xfail(reason="issue 5 acceptance miss on this 90-frame 320x240 simulated session (measured: hand-eye 0.202-0.218 deg, clock 2.57 ms, depth median 2.44 mm vs 0.2 deg / 2 ms / 2 mm); left open", strict=False)
 def test_sync_offset_and_T_c2m_on_simulated_capture(capture):
-    root, gt, d, out = capture
+    root, gt, d, out, _ = capture
     assert abs(abs(gt.clock_offset_s) - 0.95) < 1e-9
     frame, t_dev, v, T = _read_poses(out)
     tm = np.median(t_dev)
@@ -89,7 +107,7 @@ def test_sync_offset_and_T_c2m_on_simulated_capture(capture):
 
 def test_T_c2m_through_the_calibrated_handeye(calib, capture):
     _, he, _ = calib
-    root, gt, d, out = capture
+    root, gt, d, out, _ = capture
     assert np.allclose(load_ground_truth(calib[0]).T_c2cb, gt.T_c2cb)  # one rig
     frame, _, v, T = _read_poses(out)
     T = T @ inv_T(gt.T_c2cb) @ he.T_c2cb  # same Mocap poses, calibrated hand-eye
@@ -100,21 +118,85 @@ def test_T_c2m_through_the_calibrated_handeye(calib, capture):
     assert np.median(er) <= 0.2 and np.median(et) <= 0.002  # small session; full-size figures in the benchmark
 
 
-@pytest.mark.xfail(reason="issue 5 acceptance miss on this 90-frame 320x240 simulated session (measured: hand-eye 0.202-0.218 deg, clock 2.57 ms, depth median 2.44 mm vs 0.2 deg / 2 ms / 2 mm); left open", strict=False)
-def test_depth_registration_against_rgb_frame_depth(capture):
-    root = capture[0]
+def _depth_errors(root, k_noise, every=15):
+    """|error| on pixels valid in both, the wrong-surface count, the reference count and the noise-floor median."""
     s = Session(root)
-    p = load_params()
     size = (s.meta.sensor.rgb.height, s.meta.sensor.rgb.width)
-    errs, wrong, ref_n = [], 0, 0
-    for i in range(0, s.n_frames, 15):
+    rng = np.random.default_rng(0)
+    errs, floor, wrong, ref_n = [], [], 0, 0
+    for i in range(0, s.n_frames, every):
         g = cv2.imread(str(root / "ground_truth/depth_rgb" / f"{int(s.frame_ids[i]):06d}.png"), cv2.IMREAD_UNCHANGED) * 1e-4
         out = register_depth(s.depth(i), s.K_depth, s.T_d2c, s.K_rgb, size)
         ref = g > 0
         both = ref & (out > 0)
         e = np.abs(out - g)[both]
         errs.append(e)
-        wrong += int((e > np.maximum(0.01, 4 * p.sim.depth_noise_k * g[both] ** 2)).sum())
+        floor.append(np.abs(rng.normal(size=e.size)) * k_noise * g[both] ** 2)
+        wrong += int((e > np.maximum(0.01, 4 * k_noise * g[both] ** 2)).sum())
         ref_n += int(ref.sum())  # coverage is the sensor's (range limit, edge/grazing holes), not asserted
-    assert np.median(np.concatenate(errs)) <= 0.002
-    assert wrong < 0.01 * ref_n
+    return np.concatenate(errs), wrong, ref_n, float(np.median(np.concatenate(floor)))
+
+
+def test_depth_registration_against_rgb_frame_depth(capture):
+    """Noisy simulated sensor: the median error is set by the depth noise (sigma = k z^2), so compare with that floor."""
+    k = load_params().sim.depth_noise_k
+    e, wrong, ref_n, floor = _depth_errors(capture[0], k)
+    assert np.median(e) <= 0.002  # acceptance: median <= 2 mm (here including the simulated sensor noise)
+    assert np.median(e) <= floor + 0.0005  # and little above what that noise alone gives on the same pixels
+    assert wrong < 0.01 * ref_n  # values that cannot be the reference surface plus sensor noise
+
+
+def test_depth_registration_on_noise_free_depth(tmp_path):
+    root = _sim(tmp_path / "nonoise", "capture", 16, write_gt_rgb_depth=True, depth_noise_k=0.0)
+    e, _, ref_n, _ = _depth_errors(root, 0.0, every=5)
+    assert np.median(e) <= 0.002  # acceptance: median <= 2 mm
+    assert (e > 0.01).sum() < 0.01 * ref_n  # acceptance: < 1 % false values
+
+
+def _clock_errors(r, t, offset, drift):
+    """Clock-map error (s) at the frame times ``t``: estimated minus true ``offset + drift * t``."""
+    return (r.offset_s + r.drift * t) - (offset + drift * t)
+
+
+def test_drift_recovered_when_enabled(capture):
+    """Simulator drift (top of its range) estimated with the default prior: every frame within 2 ms.
+
+    The requirement is a clock error <= 2 ms at every frame; with the offset error e0 at the median time and
+    a drift error de over a session of duration D that is |e0| + |de| D / 2 <= 2 ms. Disabled, the same
+    session must not raise the drift warning (the drift is 0.2 ms over the session).
+    """
+    root, gt, _, _, rel = capture
+    s = Session(root)
+    assert gt.clock_drift == pytest.approx(SIM_DRIFT)
+    t, mc, p = s.timestamps, s.mocap_camera, load_params().calib
+    r = synchronise(rel, s.frame_ids, t, mc.t, mc.T, gt.T_c2cb, p, estimate_drift=True)
+    tm, D = np.median(t), np.ptp(t)
+    e0 = _clock_errors(r, tm, gt.clock_offset_s, gt.clock_drift)
+    assert abs(e0) + abs(r.drift - gt.clock_drift) * D / 2 <= 0.002
+    assert np.abs(_clock_errors(r, t, gt.clock_offset_s, gt.clock_drift)).max() <= 0.002
+    off = synchronise(rel, s.frame_ids, t, mc.t, mc.T, gt.T_c2cb, p, estimate_drift=False)
+    assert "clock drift" not in off.quality.get("warning", "")
+
+
+@pytest.mark.parametrize("extra", [4e-4, -4e-4])
+def test_unmodelled_drift_is_worse_and_flagged(capture, extra):
+    """A drift far beyond real clocks (+-4e-4 s/s: +-4 ms at the ends of this 20 s session), made by re-stamping
+    the same Mocap stream: ignoring it puts the end frames > 2 ms off and raises the warning; estimating it
+    (no prior: the default 1e-4 prior is for real oscillators) meets the 2 ms bound.
+
+    Re-stamping ``t_b' = t_b + extra (t_b - o) / (1 + d)`` maps ``t_b = o + (1 + d) t`` to
+    ``o + (1 + d + extra) t`` exactly.
+    """
+    root, gt, _, _, rel = capture
+    s = Session(root)
+    t, mc, p = s.timestamps, s.mocap_camera, load_params().calib
+    p = p.model_copy(update={"sync": p.sync.model_copy(update={"drift_prior": 0.0})})
+    o, d = gt.clock_offset_s, gt.clock_drift + extra
+    tb = mc.t + extra * (mc.t - o) / (1 + gt.clock_drift)
+    off = synchronise(rel, s.frame_ids, t, tb, mc.T, gt.T_c2cb, p, estimate_drift=False)
+    on = synchronise(rel, s.frame_ids, t, tb, mc.T, gt.T_c2cb, p, estimate_drift=True)
+    e_off = np.abs(_clock_errors(off, t, o, d)).max()
+    e_on = np.abs(_clock_errors(on, t, o, d)).max()
+    assert e_off > 0.002 and "clock drift" in off.quality.get("warning", "")
+    assert e_on <= 0.002 and e_on < 0.5 * e_off
+    assert "clock drift" not in on.quality.get("warning", "")

@@ -8,8 +8,8 @@ from dynopets.calib.depth_registration import register_depth
 from dynopets.geometry import make_T, so3_exp
 from tests.calib_synth import K_matrix, look_at, room_scene
 
-POINT = RegistrationParams(splat="point", bleed_filter="off")
-FOOT_NOFILTER = RegistrationParams(bleed_filter="off")
+POINT = RegistrationParams(splat="point", bleed_filter="off", slope_correction=False)
+FOOT_NOFILTER = RegistrationParams(bleed_filter="off", slope_correction=False)
 
 
 def _K(f, cx, cy):
@@ -108,7 +108,7 @@ def _brute_force(depth, Kd, T, Kc, H, W, half_u, half_v):
                 continue
             uc = Kc[0, 0] * p[0] / p[2] + Kc[0, 2]
             vc = Kc[1, 1] * p[1] / p[2] + Kc[1, 2]
-            su, sv = half_u * z / p[2], half_v * z / p[2]
+            su, sv = half_u, half_v  # constant footprint half-size (see depth_registration._grid)
             for iv in range(H):
                 for iu in range(W):
                     if uc - su < iu <= uc + su and vc - sv < iv <= vc + sv:
@@ -123,7 +123,7 @@ def test_vectorised_splat_equals_brute_force():
     d = rng.uniform(0.6, 1.2, (24, 32)).astype(np.float32)
     d[rng.random(d.shape) < 0.1] = 0
     T = make_T(so3_exp([0.01, -0.02, 0.015]), [0.03, -0.01, 0.005])
-    p = RegistrationParams(bleed_filter="off")
+    p = RegistrationParams(bleed_filter="off", slope_correction=False)
     fast = register_depth(d, Kd, T, Kc, (24, 32), p)
     half = 0.5 * 55 / 40 + p.footprint_margin_px
     slow = _brute_force(d, Kd, T, Kc, 24, 32, half, half)
@@ -148,3 +148,29 @@ def test_raycast_scene_against_rgb_frame_depth():
     assert np.median(err[both]) <= 0.002
     assert (both & (err > 0.01)).sum() < 0.01 * has.sum()
     assert both.sum() > 0.9 * has.sum()
+
+
+def test_slope_correction_on_a_tilted_plane():
+    """A plane tilted 60 deg (depth changes ~6 mm per RGB pixel): exact depth at pixel centres with the correction."""
+    Kd, Kc = _K(300, 160, 120), _K(460, 160, 120)
+    n = np.array([0.0, np.sin(np.radians(60)), -np.cos(np.radians(60))])  # plane n . p = -d in the depth frame
+    d0 = 1.0
+    v, u = np.mgrid[0:240, 0:320].astype(float)
+    ray = np.stack([(u - 160) / 300, (v - 120) / 300, np.ones_like(u)], -1)
+    z = d0 / -(ray @ n) * 1.0
+    T = np.eye(4)
+    T[:3, 3] = [0.02, 0.004, 0.0]
+    depth = np.where((z > 0.3) & (z < 4), z, 0).astype(np.float32)
+    # reference: the same plane seen from the RGB camera (plane moves with the camera shift)
+    rc = np.stack([(u - 160) / 460, (v - 120) / 460, np.ones_like(u)], -1)
+    # p_c = p_d + t; plane in the RGB frame: n . (p_c - t) = -d0
+    zc_true = (-d0 + n @ T[:3, 3]) / (rc @ n)
+    for corr, tol in ((False, 0.002), (True, 0.0002)):
+        out = register_depth(depth, Kd, T, Kc, (240, 320), RegistrationParams(slope_correction=corr, bleed_filter="off"))
+        m = (out > 0) & (zc_true > 0.35) & (zc_true < 3.5)
+        m[:5], m[-5:], m[:, :5], m[:, -5:] = False, False, False, False
+        err = np.abs(out - zc_true)[m]
+        if corr:
+            assert np.median(err) < tol and np.percentile(err, 99) < 5 * tol
+        else:
+            assert np.median(err) > 0.0005  # without it, the footprint offsets show on the slope

@@ -28,7 +28,7 @@ from dynopets.calib.board import board_points, detect_board
 from dynopets.calib.config import BoardParams, CalibParams
 from dynopets.calib.errors import CalibError
 from dynopets.calib.handeye import HandEyeResult, calibrate_handeye, jsonable, stats
-from dynopets.calib.handeye_reproj import refine_reprojection
+from dynopets.calib.handeye_reproj import refine_reprojection, reprojection_rms
 from dynopets.calib.handeye_solvers import pose_residuals
 from dynopets.calib.mocap_smooth import smooth_poses
 from dynopets.calib.timesync import clean_stream
@@ -162,7 +162,21 @@ def calibrate_session(root: str | os.PathLike, params: CalibParams, seed: int = 
     res.quality["board"] = track.summary()
     if params.board.refine_reprojection:
         res = _refine_on_corners(s, track, res, params)
+    else:
+        res.quality["reprojection_rms_px"] = stats(_reprojection(s, track, res, params))
     return res, track
+
+
+def _reprojection(s: Session, track: BoardTrack, res: HandEyeResult, params: CalibParams) -> NDArray:
+    """Per-frame corner reprojection RMS (px) of the result through the Mocap chain (inlier frames)."""
+    tgt = s.meta.target
+    mc = s.mocap_camera
+    t_raw, T_raw = clean_stream(mc.t, mc.T, "Mocap camera body")
+    keep = np.argsort(track.t, kind="stable")[res.inlier]
+    return reprojection_rms(track.t[keep], [track.corners[k] for k in keep], board_points(tgt.cols, tgt.rows, tgt.square_m),
+                            s.K_rgb, np.asarray(s.meta.sensor.rgb.distortion, dtype=np.float64), t_raw,
+                            smooth_poses(t_raw, T_raw, params.handeye.mocap_smooth_s), res.T_c2cb, res.T_t2m,
+                            res.time_offset_s, res.clock_drift, params.handeye.max_gap_s)
 
 
 def _refine_on_corners(s: Session, track: BoardTrack, res: HandEyeResult, params: CalibParams) -> HandEyeResult:

@@ -15,6 +15,8 @@ class RegistrationParams(Section):
         "footprint", description="footprint: each depth pixel fills the RGB pixels its square covers; point: nearest pixel only")
     footprint_margin_px: float = Field(0.05, ge=0, le=0.5, description="footprint half-width enlargement (RGB px) closing tiling gaps")
     min_depth_m: float = Field(1e-4, gt=0, description="points nearer than this to the RGB camera are dropped")
+    slope_correction: bool = Field(True, description="first-order depth at each covered pixel (local depth gradient)")
+    slope_edge_rel: float = Field(0.05, gt=0, description="no gradient across a neighbour depth jump above this fraction of z")
     bleed_filter: Literal["edge", "opening", "off"] = Field(
         "edge", description="edge: zero far pixels next to a much nearer one; opening: only far specks narrower than the kernel")
     bleed_kernel: int = Field(3, ge=3, le=15, description="neighbourhood size (px) of the bleeding filter (odd)")
@@ -26,13 +28,14 @@ class RegistrationParams(Section):
 class BoardParams(Section):
     """Checkerboard detection and per-frame board pose (``calib.board``)."""
 
-    detector: Literal["sb", "classic"] = Field("sb", description="sb: findChessboardCornersSB; classic: findChessboardCorners + cornerSubPix")
+    detector: Literal["sb", "classic"] = Field(
+        "classic", description="classic: findChessboardCorners + cornerSubPix (more accurate on simulated sessions); sb: findChessboardCornersSB")
     sb_accurate: bool = Field(False, description="SB detector with EXHAUSTIVE|ACCURACY flags (about 4x slower, slightly more accurate)")
     every_nth: int = Field(1, ge=1, description="detect the board in every n-th frame of a calibration session")
     subpix_window: int = Field(5, ge=1, description="cornerSubPix half window (px), classic detector")
     max_reproj_px: float = Field(0.8, gt=0, description="reject a detection whose solvePnP RMS reprojection error exceeds this")
     min_detections: int = Field(15, ge=3, description="fewer accepted board poses than this is 'not enough data'")
-    refine_reprojection: bool = Field(True, description="final hand-eye refinement on corner reprojection errors (sessions)")
+    refine_reprojection: bool = Field(False, description="final hand-eye refinement on corner reprojection errors instead of the pose-based one")
     reproj_loss: float = Field(3.0, gt=0, description="Huber scale of the reprojection refinement, in sigmas")
     reproj_clock: bool = Field(True, description="also refine the clock offset on reprojection errors (else keep the pose-based one)")
 
@@ -67,12 +70,16 @@ class SyncParams(Section):
     grid_hz: float = Field(100.0, gt=0, description="angular-speed profiles are resampled on this grid for cross-correlation")
     smooth_s: float = Field(0.1, ge=0, description="Gaussian smoothing (sigma, s) of angular-speed profiles before correlation")
     min_overlap_s: float = Field(3.0, gt=0, description="shortest overlap of the two streams accepted")
-    pair_lags: list[int] = Field(default_factory=lambda: [1, 2, 4, 8, 16], description="frame lags of the relative rotations in the refinement")
+    pair_lags: list[int] = Field(default_factory=lambda: [1, 8, 16, 32],
+                                 description="frame lags of the relative rotations (lag 1: coarse speed profile)")
+    refine_min_lag: int = Field(8, ge=1, description="the refinement uses pairs at least this many frames apart (short-lag VO is biased)")
     align: Literal["handeye", "horn"] = Field(
         "handeye", description="sync refinement: conjugate by the calibrated hand-eye rotation, or by the Horn alignment")
     refine_window_s: float = Field(0.2, gt=0, description="refinement searches +- this around the coarse offset")
     estimate_drift: bool = Field(False, description="also estimate a linear clock drift (t_mocap = t + offset + drift * t)")
     max_drift: float = Field(1e-3, ge=0, description="bound on |drift| (s/s)")
+    drift_prior: float = Field(1e-4, ge=0, description="sigma (s/s) of a zero-mean Gaussian prior on the drift (real clocks: 1e-5 to 1e-4); 0 = none")
+    drift_warn_s: float = Field(0.002, gt=0, description="warn when time-window offsets imply a clock error above this at the session ends")
     max_gap_s: float = Field(0.05, gt=0, description="frames in a Mocap gap wider than this get no pose (invalid)")
     mocap_smooth_s: float = Field(0.06, ge=0, description="local quadratic smoothing half-window of the Mocap stream (s); 0 = off")
     robust_scale_deg: float = Field(0.5, gt=0, description="soft-L1 scale of the rotation residuals in the refinement")
@@ -91,6 +98,7 @@ class VOParams(Section):
     ransac_iters: int = Field(300, ge=10, description="RANSAC iterations of the 3D-3D rigid fit")
     inlier_m: float = Field(0.02, gt=0, description="3D inlier threshold (scaled with depth^2 / 1 m^2, floored at 1/4 of it)")
     min_inliers: int = Field(25, ge=3, description="a pair with fewer inliers gives no relative pose")
+    refine_pnp: bool = Field(True, description="refine the Kabsch fit by the reprojection error of frame j's points in frame i")
 
 
 class CalibParams(Section):

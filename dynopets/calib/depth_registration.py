@@ -18,6 +18,13 @@ modes:
 ``point``
     Nearest pixel only (the classic forward warp; pinholes when ``f_c > f_d``).
 
+Slope correction (default): the sample's depth is its value at the projected
+centre; on a slanted surface a covered pixel up to ~0.8 px away sees another
+depth. Each covered pixel gets ``z + g_u du + g_v dv`` with the depth gradient
+per RGB pixel from central differences in the depth image (zero across depth
+edges and holes). On noise-free simulated depth (1 mm quantisation) it took the
+median error from 0.66 to 0.26 mm at 640x480 (1.26 to 0.26 mm at 320x240).
+
 Collisions are resolved by a z-buffer (``np.minimum.at``: the nearest surface
 wins). Pixels that receive no depth stay 0: nothing is interpolated.
 
@@ -62,11 +69,12 @@ def _grid(key: tuple) -> tuple:
     """Per-pixel constants of the warp for one (K_d, K_c, T_d2c, size, margin).
 
     With the depth ray ``a = R @ K_d^-1 [u, v, 1]`` and ``p_c = z a + t``, the
-    RGB column of a point is ``u_c = (z A_u + B_u) / (z a_z + t_z)``; the
-    footprint edges (shifted by +1 so that truncation equals floor for the
-    clipped, non-negative values) fold into the constants ``A``.
+    RGB column of a point is ``u_c = (z A_u + B_u) / (z a_z + t_z)``, shifted by
+    +1 so that truncation equals floor for the clipped, non-negative footprint
+    edges ``u_c +- h`` (``h`` constant: the ``z_d / z_c`` factor of the footprint
+    size differs from 1 by ``t_z / z``, a few thousandths of a pixel).
     """
-    fxd, fyd, cxd, cyd, wd, hd, fxc, fyc, cxc, cyc, R, t, half_u, half_v = key
+    fxd, fyd, cxd, cyd, wd, hd, fxc, fyc, cxc, cyc, R, t = key
     R = np.asarray(R, dtype=np.float64).reshape(3, 3)
     t = np.asarray(t, dtype=np.float64)
     u = (np.arange(wd, dtype=np.float64) - cxd) / fxd
@@ -78,20 +86,49 @@ def _grid(key: tuple) -> tuple:
     f32 = lambda x: np.ascontiguousarray(x, dtype=np.float32)  # noqa: E731
     return (
         f32(a[2]),
-        f32(Au - half_u), f32(Au + half_u),
-        f32(Av - half_v), f32(Av + half_v),
+        f32(Au),
+        f32(Av),
         np.float32(fxc * t[0] + (cxc + 1.0) * t[2]),
         np.float32(fyc * t[1] + (cyc + 1.0) * t[2]),
         np.float32(t[2]),
     )
 
 
-def _edge(z, A, B, inv, hi):
+def _proj(z, A, B, inv):
     x = z * A
     x += B
     x *= inv
-    np.clip(x, 0, hi, out=x)
-    return x.astype(np.int32)
+    return x
+
+
+def _index(x, hi):
+    return np.clip(x, 0, hi).astype(np.int32)
+
+
+def _slopes(zc, ok, shape, rel, su, sv):
+    """Depth gradient per RGB pixel (du, dv) of every sample, from central differences in the depth image.
+
+    ``su, sv``: RGB pixels per depth pixel (``f_c / f_d``; the small ``z_d / z_c`` and
+    rotation terms are neglected). Zero where a neighbour is missing or the depth
+    jumps by more than ``rel * z`` (an edge: no common surface).
+    """
+    Z, M = zc.reshape(shape), ok.reshape(shape)
+    g = []
+    for axis, scale in ((1, su), (0, sv)):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        c = [slice(None), slice(None)]
+        a[axis], b[axis], c[axis] = slice(2, None), slice(None, -2), slice(1, -1)
+        a, b, c = tuple(a), tuple(b), tuple(c)
+        out = np.zeros(shape, np.float32)
+        with np.errstate(invalid="ignore", over="ignore"):
+            dz = Z[a] - Z[b]
+            good = M[a] & M[b]
+            good &= np.abs(dz) < Z[c] * rel
+            dz *= np.float32(0.5 / scale)
+            out[c] = np.where(good, dz, np.float32(0.0))
+        g.append(out.ravel())
+    return g
 
 
 def register_depth(
@@ -138,9 +175,10 @@ def register_depth(
         half_u = half_v = 0.5
     key = (
         K_d[0, 0], K_d[1, 1], K_d[0, 2], K_d[1, 2], wd, hd, K_c[0, 0], K_c[1, 1], K_c[0, 2], K_c[1, 2],
-        tuple(T[:3, :3].ravel().tolist()), tuple(T[:3, 3].tolist()), half_u, half_v,
+        tuple(T[:3, :3].ravel().tolist()), tuple(T[:3, 3].tolist()),
     )
-    az, Aul, Auh, Avl, Avh, Bu, Bv, tz = _grid(key)
+    az, Au, Av, Bu, Bv, tz = _grid(key)
+    hu, hv = np.float32(half_u), np.float32(half_v)
     z = np.ascontiguousarray(depth_d, dtype=np.float32).ravel()
     zc = z * az
     zc += tz
@@ -148,14 +186,28 @@ def register_depth(
     ok &= z > 0
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv = np.float32(1.0) / zc
-        # first covered column/row and the count per sample (clipping keeps them inside)
-        u0 = _edge(z, Aul, Bu, inv, W)
-        nu = _edge(z, Auh, Bu, inv, W)
-        v0 = _edge(z, Avl, Bv, inv, H)
-        nv = _edge(z, Avh, Bv, inv, H)
+        # projected centres (+1-shifted pixel coordinates), footprint edges, first covered column/row, counts
+        uc, vc = _proj(z, Au, Bu, inv), _proj(z, Av, Bv, inv)
+        u0, nu = _index(uc - hu, W), _index(uc + hu, W)
+        v0, nv = _index(vc - hv, H), _index(vc + hv, H)
     nu -= u0
     nv -= v0
     nu *= ok
+    if p.slope_correction:  # first-order depth at each covered pixel centre instead of the sample's
+        gu, gv = _slopes(zc, ok, (hd, wd), np.float32(p.slope_edge_rel), K_c[0, 0] / K_d[0, 0], K_c[1, 1] / K_d[1, 1])
+        with np.errstate(invalid="ignore", over="ignore"):  # invalid samples (nu = 0) go to the dump slot
+            du0 = u0.astype(np.float32)
+            du0 += np.float32(1.0)
+            du0 -= uc
+            dv0 = v0.astype(np.float32)
+            dv0 += np.float32(1.0)
+            dv0 -= vc
+            du0 *= gu
+            dv0 *= gv
+            du0 += dv0
+            zc = zc + du0
+    else:
+        gu = gv = None
     lin0 = v0 * W
     lin0 += u0
     dump = H * W
@@ -166,10 +218,17 @@ def register_depth(
         for dv in range(n_v):
             m = mu & (nv > dv)
             if du == 0 and dv == 0:
-                np.minimum.at(buf, np.where(m, lin0, dump), zc)
+                with np.errstate(invalid="ignore"):  # invalid samples (NaN depth with the slope term) hit the dump slot
+                    np.minimum.at(buf, np.where(m, lin0, dump), zc)
             else:
                 idx = np.flatnonzero(m)
-                np.minimum.at(buf, lin0[idx] + (dv * W + du), zc[idx])
+                zi = zc.take(idx)
+                if gu is not None:  # depth at this pixel of the footprint
+                    if du:
+                        zi += np.float32(du) * gu.take(idx)
+                    if dv:
+                        zi += np.float32(dv) * gv.take(idx)
+                np.minimum.at(buf, lin0.take(idx) + (dv * W + du), zi)
     img = buf[:dump].reshape(H, W)
     if p.bleed_filter != "off":
         ker = np.ones((p.bleed_kernel, p.bleed_kernel), np.uint8)

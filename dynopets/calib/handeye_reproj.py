@@ -109,3 +109,13 @@ def refine_reprojection(t: NDArray, corners: list[NDArray], obj: NDArray, K: NDA
     Xr, Zr, off, dr = J.unpack(res.x)
     r = J.pixel_residuals(res.x)
     return Xr, Zr, off, dr, np.sqrt(np.mean(np.sum(r**2, axis=2), axis=1))
+
+
+def reprojection_rms(t: NDArray, corners: list[NDArray], obj: NDArray, K: NDArray, dist: NDArray, t_body: NDArray,
+                     T_cb2m: NDArray, X: NDArray, Z: NDArray, offset: float, drift: float, max_gap: float) -> NDArray:
+    """Per-frame RMS corner reprojection error (px) of a hand-eye solution, shape (N,) (a quality figure)."""
+    uv = np.stack([cv2.undistortPoints(c.reshape(-1, 1, 2).astype(np.float64), K, dist).reshape(-1, 2) for c in corners])
+    J = _Reproj(np.asarray(t, float), uv, np.asarray(obj, float), K, t_body, T_cb2m, X, Z, offset, drift, max_gap, False,
+                False, 1.0)
+    r = J.pixel_residuals(np.zeros(J.n_params))
+    return np.sqrt(np.mean(np.sum(r**2, axis=2), axis=1))

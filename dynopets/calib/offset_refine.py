@@ -55,12 +55,19 @@ class RefinedOffset:
         Hand-eye rotation from the Horn alignment at the optimum.
     residual_deg : ndarray, shape (P,)
         Per-pair rotation misalignment after alignment (NaN where the body pose is missing).
+    window_drift : float
+        Drift (s/s) of a weighted line through the offsets of 2-6 time windows: the start of the
+        joint fit when the drift is estimated, a check for an unmodelled drift when it is not.
+    span_s : float
+        Time spanned by the refinement pairs (camera clock).
     """
 
     offset_s: float
     drift: float
     R_c2cb: NDArray[np.float64]
     residual_deg: NDArray[np.float64]
+    window_drift: float = float("nan")
+    span_s: float = float("nan")
 
 
 def rotation_residuals(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset: float, drift: float, max_gap: float,
@@ -136,6 +143,9 @@ def refine_offset(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset0: float,
         ``R_c2cb`` is always the Horn alignment at the optimum (a consistency check when ``X`` is given).
     """
     drift_on = p.estimate_drift if estimate_drift is None else estimate_drift
+    long = rel.lag >= p.refine_min_lag
+    if long.sum() >= 10:  # short-lag pairs only feed the coarse profile (see docs/calibration.md)
+        rel = rel.subset(long)
     t_ref = float(np.median(np.concatenate([rel.t_i, rel.t_j])))
     span = max(float(rel.t_j.max() - rel.t_i.min()), 1e-3)
     # fix the pair set: pairs with a body pose over the whole search window
@@ -165,11 +175,20 @@ def refine_offset(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset0: float,
     res = least_squares(lambda x: fun(np.array([x[0], 0.0])), x0[:1], bounds=(lb[:1], ub[:1]), loss="soft_l1",
                         f_scale=np.radians(p.robust_scale_deg), diff_step=1e-6, x_scale=[0.01])
     x = np.array([res.x[0], 0.0])
+    # line through per-window offsets: the start of the joint fit (its cost is shallow along the drift),
+    # or, without drift, a check that the clock does not drift
+    xw = _windowed_start(sub, t_b, T_b, x[0], t_ref, span, p, X)
     if drift_on:
-        # the joint cost is shallow along the drift: start from a line through per-window offsets
-        x0 = _windowed_start(sub, t_b, T_b, x[0], t_ref, span, p, X)
-        x0 = np.clip(x0, np.array(lb) + 1e-9, np.array(ub) - 1e-9)
-        res = least_squares(fun, x0, bounds=(lb, ub), loss="soft_l1", f_scale=np.radians(p.robust_scale_deg),
+        x0 = np.clip(xw, np.array(lb) + 1e-9, np.array(ub) - 1e-9)
+        # Gaussian prior drift ~ N(0, drift_prior^2), in the units of the data: a residual sigma_r * drift / prior
+        # with sigma_r the robust (MAD) scale of the residual components at the offset-only optimum
+        sig_r = 1.4826 * float(np.median(np.abs(fun(x)))) if p.drift_prior > 0 else 0.0
+
+        def fun_d(x):
+            f = fun(x)
+            return np.append(f, sig_r * x[1] / span / p.drift_prior) if p.drift_prior > 0 else f
+
+        res = least_squares(fun_d, x0, bounds=(lb, ub), loss="soft_l1", f_scale=np.radians(p.robust_scale_deg),
                             diff_step=1e-6, x_scale=[0.01, 0.01])
         x = res.x
     off, dr = params(x)
@@ -178,4 +197,4 @@ def refine_offset(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset0: float,
         r, valid, _ = rotation_residuals(rel, t_b, T_b, off, dr, p.max_gap_s, X)
     resid = np.degrees(np.linalg.norm(r, axis=1))
     resid[~valid] = np.nan
-    return RefinedOffset(float(off), float(dr), X_horn, resid)
+    return RefinedOffset(float(off), float(dr), X_horn, resid, float(xw[1] / span), span)

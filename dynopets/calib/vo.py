@@ -172,6 +172,8 @@ def relative_pose(fi: FrameFeatures, fj: FrameFeatures, K: NDArray, p: VOParams,
     if n < p.min_inliers:
         return None, n
     R1, t1 = kabsch(Pj[inl], Pi[inl])
+    if not p.refine_pnp:
+        return make_T(R1, t1), n
     rvec, _ = cv2.Rodrigues(R1)
     rvec, tvec = cv2.solvePnPRefineLM(Pj[inl].astype(np.float64), fi.uv[ia][inl].astype(np.float64), np.asarray(K, float),
                                       np.zeros(5), rvec, t1.reshape(3, 1).copy())
