@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import nnls
+from scipy.spatial.distance import cdist
 
 from dynopets.relative.information import normal_equations, residual_jacobian
 
@@ -108,12 +109,14 @@ def correlation_moments(
     r = p @ M[:3, :3].T + M[:3, 3] - q
     u = np.einsum("nji,nj->ni", L, r) / np.sqrt(s2)
     U = w[:, None, None] * np.einsum("nki,nkj->nij", J, L)  # (n, 6, 3)
-    D = np.linalg.norm(uv[:, None] - uv[None], axis=-1)
+    D = cdist(uv, uv)
     Bm = [np.einsum("nik,njk->ij", U, U)]
+    Ua = np.ascontiguousarray(U.transpose(2, 1, 0))  # (3, 6, n): U[:, :, a].T per axis a
     for ell in lengths_px:
         R = np.exp(-D / ell)
         np.fill_diagonal(R, 0.0)
-        Bm.append(sum(U[:, :, a].T @ R @ U[:, :, a] for a in range(3)))
+        UR = (Ua.reshape(18, n) @ R).reshape(3, 6, n)
+        Bm.append(sum(UR[a] @ Ua[a].T for a in range(3)))
     # absorption-aware prediction (on a subsample when n is large): with the whitened Jacobian
     # Jw (3m x 6), H = Jw G^-1, G = Jw^T Jw, the residual covariance under K = R (x) I_3 is
     # (I - P) K (I - P), P = H Jw^T; only its 3x3 block traces are needed, all O(m^2).
@@ -134,11 +137,15 @@ def correlation_moments(
     obs[0] = (us**2).sum() / 3.0
     obs[1:] = np.bincount(b, weights=(us[iu[0]] * us[iu[1]]).sum(axis=1) / 3.0, minlength=nb)
     pred = np.zeros((nb + 1, len(lengths_px) + 1))
+    Ja = [np.ascontiguousarray(Jw3[:, a, :]) for a in range(3)]  # (m, 6) per axis a
+    Ha = [np.ascontiguousarray(H3[:, a, :]) for a in range(3)]
     for k, R in enumerate([np.eye(m)] + [np.exp(-Ds / ell) for ell in lengths_px]):
-        S = np.einsum("kac,kl->cla", Jw3, R)  # Jw^T K, (6, m, 3)
-        HS = np.einsum("kac,cla->kl", H3, S)
-        Y = np.einsum("cla,lad->cd", S, Jw3)
-        HYH = np.einsum("kac,cd,lad->kl", H3, Y, H3)
+        # per axis a (K = R (x) I_3): S_a = Jw_a^T R (6, m); HS = sum_a H_a S_a; Y = sum_a S_a Jw_a;
+        # HYH = sum_a H_a Y H_a^T; all matrix products (BLAS)
+        S = [J_.T @ R for J_ in Ja]
+        HS = sum(H_ @ S_ for H_, S_ in zip(Ha, S))
+        Y = sum(S_ @ J_ for S_, J_ in zip(S, Ja))
+        HYH = sum((H_ @ Y) @ H_.T for H_ in Ha)
         T = R - (HS + HS.T - HYH) / 3.0
         pred[0, k] = np.trace(T)
         pred[1:, k] = np.bincount(b, weights=T[iu], minlength=nb)
