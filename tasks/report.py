@@ -74,12 +74,12 @@ def box_size(model: Path) -> np.ndarray:
     return hi - lo
 
 
-@stage_task("diagnostics", version="1")
+@stage_task("diagnostics", version="2")
 def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges: Path, fused: Path, model: Path,
                       flow: FlowParams, view: ViewParams) -> None:
     """``session.rrd`` (rerun) and ``overlay.mp4`` with every source's reprojected box."""
     from dynopets.metrics.session_eval import ground_truth_in_model_frame
-    from dynopets.viz.annotate_log import log_annotation, write_overlay_video
+    from dynopets.viz.annotate_log import write_diagnostics
 
     d = load_sources(session, raw, refined, edges, fused)
     size = box_size(model)
@@ -89,11 +89,9 @@ def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges:
     gt = ground_truth_in_model_frame(session, d["frame_index"], T_s2o)
     if gt is not None:
         sources["gt"] = gt
-    if flow.write_rrd:
-        log_annotation(session, out / "session.rrd", sources, size, d["levels"], d["series"],
-                       every_nth=view.every_nth_frame, jpeg_quality=view.jpeg_quality)
-    if flow.write_video:
-        write_overlay_video(session, out / "overlay.mp4", sources, size, d["levels"])
+    write_diagnostics(session, out / "session.rrd" if flow.write_rrd else None, out / "overlay.mp4" if flow.write_video else None,
+                      sources, size, d["levels"], d["series"], every_nth=view.every_nth_frame, jpeg_quality=view.jpeg_quality,
+                      video_preset=flow.video_preset)
 
 
 def export_artifacts(dest: Path, session: Path, stages: dict[str, Path | None], timing: dict, params_digest: str) -> Path:

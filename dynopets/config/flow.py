@@ -18,5 +18,7 @@ class FlowParams(Section):
     tracks_source: Literal["auto", "cotracker", "builtin"] = Field(
         "auto", description="auto: imported CoTracker tracks if the session has them, else the built-in tracker"
     )
-    write_rrd: bool = True
-    write_video: bool = True
+    write_rrd: bool = Field(True, description="write the rerun recording session.rrd")
+    write_video: bool = Field(True, description="write the box overlay overlay.mp4")
+    video_preset: Literal["ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow"] = Field(
+        "veryfast", description="x264 preset of overlay.mp4 (slower = smaller file, same quality setting)")

@@ -29,6 +29,121 @@ def _progress(total: int, what: str, enabled: bool):
     return bar, bar.add_task(what, total=total)
 
 
+def write_diagnostics(
+    session: str | os.PathLike,
+    rrd: str | os.PathLike | None,
+    mp4: str | os.PathLike | None,
+    sources: dict[str, NDArray[np.float64]],
+    box_size: NDArray[np.float64],
+    flags: list[str],
+    series: dict[str, NDArray[np.float64]] | None = None,
+    every_nth: int = 1,
+    jpeg_quality: int = 85,
+    video_preset: str = "veryfast",
+    progress: bool = False,
+) -> None:
+    """Write the rerun recording and/or the MP4 overlay in one pass over the frames.
+
+    Each frame is decoded and its overlay drawn once; the MP4 encoder (an ffmpeg child process)
+    runs in parallel with the Python work. Both files appear atomically (written under a
+    temporary name, renamed at the end, removed on failure).
+
+    Parameters
+    ----------
+    session : path
+    rrd, mp4 : path or None
+        ``.rrd`` / ``.mp4`` to write; None = skip.
+    sources : dict
+        Source name -> ``T_o2c`` per frame, shape (N, 4, 4), NaN = none.
+    box_size : ndarray, shape (3,)
+        Tight canonical box (m).
+    flags : list of str, length N
+        Per-frame decision label (e.g. fusion level, or "" when reliable).
+    series : dict, optional
+        Name -> per-frame values, shape (N,) (residuals, jitter, ...), rerun only.
+    every_nth : int
+        Log the images of every n-th frame to rerun (poses and series always; the MP4 has all frames).
+    jpeg_quality : int
+        Of the rerun overlay images.
+    video_preset : str
+        x264 preset of the MP4 (``ultrafast`` ... ``veryslow``).
+    """
+    s = Session(session)
+    series = series or {}
+    tmp_r = tmp_v = rec = writer = None
+    if rrd is not None:
+        rrd = Path(rrd)
+        tmp_r = rrd.with_name(f".{rrd.name}.partial")
+        rec = open_recording(f"{s.name}-annotation", tmp_r)
+        _log_static(rec, s, sources)
+    if mp4 is not None:
+        import imageio.v2 as imageio
+
+        mp4 = Path(mp4)
+        tmp_v = mp4.with_name(f".{mp4.stem}.partial.mp4")
+        writer = imageio.get_writer(str(tmp_v), fps=s.meta.sensor.fps, codec="libx264", quality=7, macro_block_size=16,
+                                    ffmpeg_params=["-threads", "1", "-preset", video_preset], ffmpeg_log_level="error")
+    bar, task = _progress(s.n_frames, f"diagnostics {s.name}", progress)
+    ok = False
+    try:
+        for i in range(s.n_frames):
+            want_img = rec is not None and i % every_nth == 0
+            img = None
+            if writer is not None or want_img:
+                img = overlay_frame(s.rgb(i), {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
+                                    label=f"frame {int(s.frame_ids[i])} {flags[i]}")
+            if rec is not None:
+                _log_frame(rec, s, i, sources, series, flags, img if want_img else None, jpeg_quality)
+            if writer is not None:
+                writer.append_data(img)
+            if bar is not None:
+                bar.advance(task)
+        ok = True
+    finally:
+        if bar is not None:
+            bar.stop()
+        if rec is not None:
+            rec.flush()
+            rec.disconnect()
+        if writer is not None:
+            writer.close()
+        for tmp, final in ((tmp_r, rrd), (tmp_v, mp4)):
+            if tmp is None:
+                continue
+            if ok:
+                os.replace(tmp, final)
+            elif Path(tmp).exists():
+                Path(tmp).unlink()
+
+
+def _log_static(rec, s: Session, sources: dict[str, NDArray[np.float64]]) -> None:
+    rec.log("camera", rr.ViewCoordinates.RDF, static=True)
+    sen = s.meta.sensor
+    rec.log("camera/rgb", rr.Pinhole(image_from_camera=s.K_rgb, resolution=[sen.rgb.width, sen.rgb.height], image_plane_distance=0.1), static=True)
+    for name, T in sources.items():
+        rec.log(f"camera/trajectories/{name}", trajectory(T, SOURCE_COLORS.get(name, (200, 200, 200))), static=True)
+
+
+def _log_frame(rec, s: Session, i: int, sources: dict, series: dict, flags: list[str], img, jpeg_quality: int) -> None:
+    set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
+    for name, T in sources.items():
+        if np.isfinite(T[i]).all():
+            rec.log(f"camera/objects/{name}", transform(T[i]))
+    for name, v in series.items():
+        if np.isfinite(v[i]):
+            rec.log(f"series/{name}", rr.Scalars([float(v[i])]))
+    if flags[i]:
+        rec.log("flags", rr.TextLog(f"frame {int(s.frame_ids[i])}: {flags[i]}", level="WARN"))
+        rec.log("series/flagged", rr.Scalars([1.0]))
+    if img is not None:
+        rec.log("camera/rgb/overlay", rr.Image(img).compress(jpeg_quality=jpeg_quality))
+        mask = s.mask(i)
+        if mask is not None:
+            rec.log("camera/rgb/mask", rr.SegmentationImage(mask.astype(np.uint8)))
+        # raw uint16 depth with its scale: half the bytes of float metres
+        rec.log("depth", rr.DepthImage(s.depth_raw(i), meter=1.0 / s.meta.sensor.depth_scale_m))
+
+
 def log_annotation(
     session: str | os.PathLike,
     out: str | os.PathLike,
@@ -40,67 +155,9 @@ def log_annotation(
     jpeg_quality: int = 85,
     progress: bool = False,
 ) -> Path:
-    """Write the diagnostics recording of an annotated session.
-
-    Parameters
-    ----------
-    session : path
-    out : path
-        ``.rrd`` to write (atomically).
-    sources : dict
-        Source name -> ``T_o2c`` per frame, shape (N, 4, 4), NaN = none.
-    box_size : ndarray, shape (3,)
-        Tight canonical box (m).
-    flags : list of str, length N
-        Per-frame decision label (e.g. fusion level, or "" when reliable).
-    series : dict
-        Name -> per-frame values, shape (N,) (residuals, jitter, ...).
-    every_nth : int
-        Log the images of every n-th frame (poses and series always).
-    jpeg_quality : int
-
-    Returns
-    -------
-    out : Path
-    """
-    s = Session(session)
-    out = Path(out)
-    tmp = out.with_name(f".{out.name}.partial")
-    rec = open_recording(f"{s.name}-annotation", tmp)
-    rec.log("camera", rr.ViewCoordinates.RDF, static=True)
-    sen = s.meta.sensor
-    rec.log("camera/rgb", rr.Pinhole(image_from_camera=s.K_rgb, resolution=[sen.rgb.width, sen.rgb.height], image_plane_distance=0.1), static=True)
-    for name, T in sources.items():
-        rec.log(f"camera/trajectories/{name}", trajectory(T, SOURCE_COLORS.get(name, (200, 200, 200))), static=True)
-    bar, task = _progress(s.n_frames, f"rerun {s.name}", progress)
-    try:
-        for i in range(s.n_frames):
-            set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
-            for name, T in sources.items():
-                if np.isfinite(T[i]).all():
-                    rec.log(f"camera/objects/{name}", transform(T[i]))
-            for name, v in series.items():
-                if np.isfinite(v[i]):
-                    rec.log(f"series/{name}", rr.Scalars([float(v[i])]))
-            if flags[i]:
-                rec.log("flags", rr.TextLog(f"frame {int(s.frame_ids[i])}: {flags[i]}", level="WARN"))
-                rec.log("series/flagged", rr.Scalars([1.0]))
-            if i % every_nth == 0:
-                f = s.frame(i)
-                img = overlay_frame(f.rgb, {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size, label=f"frame {f.index} {flags[i]}")
-                rec.log("camera/rgb/overlay", rr.Image(img).compress(jpeg_quality=jpeg_quality))
-                if f.mask is not None:
-                    rec.log("camera/rgb/mask", rr.SegmentationImage(f.mask.astype(np.uint8)))
-                rec.log("depth", rr.DepthImage(f.depth, meter=1.0))
-            if bar is not None:
-                bar.advance(task)
-    finally:
-        if bar is not None:
-            bar.stop()
-        rec.flush()
-        rec.disconnect()
-    os.replace(tmp, out)
-    return out
+    """Write only the rerun recording (:func:`write_diagnostics` with ``mp4=None``); returns ``out``."""
+    write_diagnostics(session, out, None, sources, box_size, flags, series, every_nth, jpeg_quality, progress=progress)
+    return Path(out)
 
 
 def write_overlay_video(
@@ -109,43 +166,9 @@ def write_overlay_video(
     sources: dict[str, NDArray[np.float64]],
     box_size: NDArray[np.float64],
     flags: list[str],
-    fps: float | None = None,
+    video_preset: str = "veryfast",
     progress: bool = False,
 ) -> Path:
-    """MP4 of the reprojected boxes of every source (for people without the viewer).
-
-    Parameters
-    ----------
-    session, out : path
-    sources, box_size, flags
-        As for :func:`log_annotation`.
-    fps : float, optional
-        Defaults to the session's frame rate.
-
-    Returns
-    -------
-    out : Path
-    """
-    import imageio.v2 as imageio
-
-    s = Session(session)
-    out = Path(out)
-    tmp = out.with_name(f".{out.stem}.partial.mp4")
-    w = imageio.get_writer(str(tmp), fps=fps or s.meta.sensor.fps, codec="libx264", quality=7, macro_block_size=16,
-                           ffmpeg_params=["-threads", "1"], ffmpeg_log_level="error")
-    bar, task = _progress(s.n_frames, f"mp4 {s.name}", progress)
-    try:
-        for i in range(s.n_frames):
-            img = overlay_frame(s.rgb(i), {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
-                                label=f"frame {int(s.frame_ids[i])} {flags[i]}")
-            w.append_data(img)
-            if bar is not None:
-                bar.advance(task)
-        w.close()
-        os.replace(tmp, out)
-    finally:
-        if bar is not None:
-            bar.stop()
-        if tmp.exists():
-            tmp.unlink()
-    return out
+    """Write only the MP4 overlay (:func:`write_diagnostics` with ``rrd=None``); returns ``out``."""
+    write_diagnostics(session, None, out, sources, box_size, flags, video_preset=video_preset, progress=progress)
+    return Path(out)
