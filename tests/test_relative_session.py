@@ -66,6 +66,7 @@ def test_builtin_tracker_edges_meet_the_accuracy_targets(which, request):
     tracks = track_session(root, load_params().relative.tracker)
     assert tracks.source == "builtin-lk" and np.array_equal(tracks.frame_index, Session(root).frame_ids)
     res = _edges(root, tracks)
+    # (pooled acceptance figures over many sessions: benchmarks/bench_relative.py)
     E = _check_accuracy(root, res)
     # uncertainty honesty over these edges (consecutive and skip): mean chi2_6 in [3, 12]
     assert 3.0 <= E.chi2.mean() <= 12.0, E.chi2.mean()
