@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from dynopets.calib.calib_session import calibrate_session  # noqa: E402
 from dynopets.calib.depth_registration import register_depth  # noqa: E402
-from dynopets.calib.sync import synchronise, synchronise_session, vo_pairs  # noqa: E402
+from dynopets.calib.sync import synchronise, vo_pairs  # noqa: E402
 from dynopets.config import load_params  # noqa: E402
 from dynopets.geometry import rot_angle_deg  # noqa: E402
 from dynopets.session import Session  # noqa: E402
@@ -160,12 +160,18 @@ def main() -> None:
         name = f"capture_s{seed}_drift" if n == 240 else f"capture_s{seed}_drift_{n}"
         cap = simulate(w / name, "capture", n, seed, a.size, clock_offset_s=(0.5, 0.5), clock_drift=(4e-4, 4e-4))
         gt = load_ground_truth(cap)
-        r = synchronise_session(cap, gt.T_c2cb, cp, seed=P.seed, estimate_drift=True)
-        span = float(r.t_device[-1] - r.t_device[0])
-        tm = float(np.median(r.t_device))
-        off = (r.offset_s + r.drift * tm) - (gt.clock_offset_s + gt.clock_drift * tm)
-        print(f"drift: estimated {r.drift:.3e} (gt {gt.clock_drift:.3e}); drift error x span {(r.drift - gt.clock_drift) * span * 1e3:+.3f} ms; "
-              f"offset err at mid {off * 1e3:+.3f} ms", flush=True)
+        s_d = Session(cap)
+        rel, mc, t = vo_pairs(s_d, cp, seed=P.seed), s_d.mocap_camera, s_d.timestamps
+        span, tm = float(np.ptp(t)), float(np.median(t))
+        no_prior = cp.model_copy(update={"sync": cp.sync.model_copy(update={"drift_prior": 0.0})})
+        for label, prm, on in (("disabled", cp, False), (f"enabled, prior {cp.sync.drift_prior:g}", cp, True),
+                               ("enabled, no prior", no_prior, True)):
+            r = synchronise(rel, s_d.frame_ids, t, mc.t, mc.T, gt.T_c2cb, prm, estimate_drift=on)
+            e = (r.offset_s + r.drift * t) - (gt.clock_offset_s + gt.clock_drift * t)
+            off = (r.offset_s + r.drift * tm) - (gt.clock_offset_s + gt.clock_drift * tm)
+            print(f"drift {label} ({n} frames, {span:.1f} s): estimated {r.drift:.3e} (gt {gt.clock_drift:.3e}); drift error x span "
+                  f"{(r.drift - gt.clock_drift) * span * 1e3:+.3f} ms; offset err at mid {off * 1e3:+.3f} ms; max clock error "
+                  f"{np.abs(e).max() * 1e3:.3f} ms; warning: {r.quality.get('warning', 'none')}", flush=True)
     if not rows:
         return
     keys = list(rows[0])

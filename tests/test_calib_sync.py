@@ -56,6 +56,16 @@ def test_drift_recovered_in_sync():
     np.testing.assert_allclose(r.t_mocap, t + 0.2 + drift * t, atol=0.002)
 
 
+@pytest.mark.parametrize("drift", [0.0, 4e-4])
+def test_drift_check_flags_an_unmodelled_drift(drift):
+    rel, t, tb, Tb, X, _ = vo_streams(4, -0.5, drift=drift, n=300)  # 20 s: 4 time windows
+    r = synchronise(rel, np.arange(len(t)), t, tb, Tb, X, CalibParams())
+    q = r.quality
+    assert q["n_drift_windows"] >= 3
+    assert abs(q["window_drift"] - drift) * np.ptp(t) < 0.002  # the window slope itself
+    assert ("clock drift" in q.get("warning", "")) == (drift > 0)
+
+
 def test_frames_in_dropouts_or_outside_coverage_are_invalid():
     offset = 0.4
     gap = (30.0 + offset + 5.0, 30.0 + offset + 5.4)  # 0.4 s Mocap dropout in Mocap time

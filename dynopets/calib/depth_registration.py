@@ -110,25 +110,24 @@ def _slopes(zc, ok, shape, rel, su, sv):
 
     ``su, sv``: RGB pixels per depth pixel (``f_c / f_d``; the small ``z_d / z_c`` and
     rotation terms are neglected). Zero where a neighbour is missing or the depth
-    jumps by more than ``rel * z`` (an edge: no common surface).
+    jumps by more than ``rel * z`` (an edge: no common surface). Missing samples are
+    NaN in the filtered image, so every comparison with them is false.
     """
-    Z, M = zc.reshape(shape), ok.reshape(shape)
+    Z = np.where(ok, zc, np.float32(np.nan)).reshape(shape)
+    lim = np.abs(Z)
+    lim *= np.float32(0.5) * rel  # half differences are compared with rel * z / 2
     g = []
-    for axis, scale in ((1, su), (0, sv)):
-        a = [slice(None), slice(None)]
-        b = [slice(None), slice(None)]
-        c = [slice(None), slice(None)]
-        a[axis], b[axis], c[axis] = slice(2, None), slice(None, -2), slice(1, -1)
-        a, b, c = tuple(a), tuple(b), tuple(c)
-        out = np.zeros(shape, np.float32)
-        with np.errstate(invalid="ignore", over="ignore"):
-            dz = Z[a] - Z[b]
-            good = M[a] & M[b]
-            good &= np.abs(dz) < Z[c] * rel
-            dz *= np.float32(0.5 / scale)
-            out[c] = np.where(good, dz, np.float32(0.0))
-        g.append(out.ravel())
+    for ker, scale in ((_KU, su), (_KV, sv)):
+        dz = cv2.filter2D(Z, -1, ker, borderType=cv2.BORDER_CONSTANT)  # (Z[+1] - Z[-1]) / 2, 0 beyond the border
+        with np.errstate(invalid="ignore"):
+            keep = np.abs(dz) < lim
+        dz *= np.float32(1.0 / scale)
+        g.append(np.where(keep, dz, np.float32(0.0)).ravel())
     return g
+
+
+_KU = np.array([[-0.5, 0.0, 0.5]], np.float32)
+_KV = np.ascontiguousarray(_KU.T)
 
 
 def register_depth(

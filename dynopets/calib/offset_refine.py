@@ -60,6 +60,8 @@ class RefinedOffset:
         joint fit when the drift is estimated, a check for an unmodelled drift when it is not.
     span_s : float
         Time spanned by the refinement pairs (camera clock).
+    n_windows : int
+        Time windows behind ``window_drift``.
     """
 
     offset_s: float
@@ -68,6 +70,7 @@ class RefinedOffset:
     residual_deg: NDArray[np.float64]
     window_drift: float = float("nan")
     span_s: float = float("nan")
+    n_windows: int = 0
 
 
 def rotation_residuals(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset: float, drift: float, max_gap: float,
@@ -90,8 +93,9 @@ def rotation_residuals(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset: fl
 
 
 def _windowed_start(sub: RelRotations, t_b, T_b, off_ref: float, t_ref: float, span: float, p: SyncParams,
-                    X: NDArray | None) -> NDArray:
-    """``[offset at t_ref, drift * span]`` from a weighted line through the offsets of 2-6 time windows."""
+                    X: NDArray | None) -> tuple[NDArray, int]:
+    """``[offset at t_ref, drift * span]`` from a weighted line through the offsets of 2-6 time windows,
+    and the number of windows used (0 when fewer than two had enough pairs: no drift information)."""
     n_win = int(np.clip(span // 4.0, 2, 6))
     tm = 0.5 * (sub.t_i + sub.t_j)
     edges = np.quantile(tm, np.linspace(0, 1, n_win + 1))
@@ -111,11 +115,11 @@ def _windowed_start(sub: RelRotations, t_b, T_b, off_ref: float, t_ref: float, s
         J = r.jac[:, 0]
         ws.append(float(J @ J))  # information of the window's offset
     if len(ts) < 2:
-        return np.array([off_ref, 0.0])
+        return np.array([off_ref, 0.0]), 0
     ts, offs, ws = np.array(ts), np.array(offs), np.array(ws)
     A = np.stack([np.ones_like(ts), ts - t_ref], axis=1) * np.sqrt(ws)[:, None]
     c, *_ = np.linalg.lstsq(A, offs * np.sqrt(ws), rcond=None)
-    return np.array([c[0], c[1] * span])
+    return np.array([c[0], c[1] * span]), len(ts)
 
 
 def refine_offset(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset0: float, p: SyncParams,
@@ -177,7 +181,7 @@ def refine_offset(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset0: float,
     x = np.array([res.x[0], 0.0])
     # line through per-window offsets: the start of the joint fit (its cost is shallow along the drift),
     # or, without drift, a check that the clock does not drift
-    xw = _windowed_start(sub, t_b, T_b, x[0], t_ref, span, p, X)
+    xw, n_win = _windowed_start(sub, t_b, T_b, x[0], t_ref, span, p, X)
     if drift_on:
         x0 = np.clip(xw, np.array(lb) + 1e-9, np.array(ub) - 1e-9)
         # Gaussian prior drift ~ N(0, drift_prior^2), in the units of the data: a residual sigma_r * drift / prior
@@ -197,4 +201,4 @@ def refine_offset(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset0: float,
         r, valid, _ = rotation_residuals(rel, t_b, T_b, off, dr, p.max_gap_s, X)
     resid = np.degrees(np.linalg.norm(r, axis=1))
     resid[~valid] = np.nan
-    return RefinedOffset(float(off), float(dr), X_horn, resid, float(xw[1] / span), span)
+    return RefinedOffset(float(off), float(dr), X_horn, resid, float(xw[1] / span), span, n_win)

@@ -164,12 +164,13 @@ def synchronise(rel: RelPoses, frame_index: NDArray, t_device: NDArray, t_body: 
         M = inv_T(T_c2m[rel.i[ok]]) @ T_c2m[rel.j[ok]]
         q["vo_translation_residual_m"] = stats(np.linalg.norm(M[:, :3, 3] - rel.T[ok, :3, 3], axis=1))
     # unmodelled drift: offsets of time windows along a line; clock error at the session ends if ignored
-    q["window_drift"] = ro.window_drift
+    q["window_drift"], q["n_drift_windows"] = ro.window_drift, ro.n_windows
     q["window_drift_clock_error_s"] = abs(ro.window_drift - ro.drift) * 0.5 * float(np.ptp(t_device))
     warn = []
     if co.peak_ratio is not None and co.peak_ratio < sp.min_peak_ratio:
         warn.append(f"ambiguous correlation peak (ratio {co.peak_ratio:.2f} < {sp.min_peak_ratio}); check the offset")
-    if q["window_drift_clock_error_s"] > sp.drift_warn_s:
+    # two windows (captures under 12 s) have no redundancy: their offsets scatter by 1-2 ms (measured), no warning
+    if ro.n_windows >= 3 and q["window_drift_clock_error_s"] > sp.drift_warn_s:
         warn.append(f"clock drift: the offsets of time windows drift by {ro.window_drift:.2e} s/s, a clock error of "
                     f"{q['window_drift_clock_error_s'] * 1e3:.1f} ms at the session ends with drift {ro.drift:.2e}; "
                     "enable calib.sync.estimate_drift")
