@@ -24,6 +24,7 @@ reference has depth:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -86,11 +87,14 @@ def main() -> None:
     src = str(a.session) if a.session else "ray-cast room (synthetic)"
     print(f"source: {src}; RGB {size[1]}x{size[0]}, depth {frames[0][0].shape[1]}x{frames[0][0].shape[0]}")
     register_depth(frames[0][0], Kd, T, Kc, size, p)  # warm the ray cache
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(a.repeat):
         register_depth(frames[k % len(frames)][0], Kd, T, Kc, size, p)
     dt = (time.perf_counter() - t0) / a.repeat
-    print(f"speed: {1.0 / dt:.1f} frames/s ({dt * 1e3:.2f} ms/frame, mean of {a.repeat} calls)")
+    dc = (time.process_time() - c0) / a.repeat
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"speed: {1.0 / dt:.1f} frames/s wall ({dt * 1e3:.2f} ms/frame, mean of {a.repeat} calls); "
+          f"{1.0 / dc:.1f} frames/s of process CPU time ({dc * 1e3:.2f} ms); load average {load:.1f} on {os.cpu_count()} CPUs")
     errs, n_false, n_wrong, n_ref, n_cov = [], 0, 0, 0, 0
     for k, (dd, gt) in enumerate(frames):
         out = register_depth(dd, Kd, T, Kc, size, p)

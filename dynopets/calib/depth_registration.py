@@ -214,20 +214,18 @@ def register_depth(
     n_u, n_v = int(nu.max(initial=0)), int(nv.max(initial=0))
     for du in range(n_u):
         mu = nu > du
+        # depth of every sample at footprint column du (slope term), then row dv: whole-array passes are
+        # cheaper than gathering the gradients per footprint cell
+        z_u = zc if gu is None or du == 0 else zc + np.float32(du) * gu
         for dv in range(n_v):
             m = mu & (nv > dv)
+            z_uv = z_u if gv is None or dv == 0 else z_u + np.float32(dv) * gv
             if du == 0 and dv == 0:
                 with np.errstate(invalid="ignore"):  # invalid samples (NaN depth with the slope term) hit the dump slot
-                    np.minimum.at(buf, np.where(m, lin0, dump), zc)
+                    np.minimum.at(buf, np.where(m, lin0, dump), z_uv)
             else:
                 idx = np.flatnonzero(m)
-                zi = zc.take(idx)
-                if gu is not None:  # depth at this pixel of the footprint
-                    if du:
-                        zi += np.float32(du) * gu.take(idx)
-                    if dv:
-                        zi += np.float32(dv) * gv.take(idx)
-                np.minimum.at(buf, lin0.take(idx) + (dv * W + du), zi)
+                np.minimum.at(buf, lin0.take(idx) + (dv * W + du), z_uv.take(idx))
     img = buf[:dump].reshape(H, W)
     if p.bleed_filter != "off":
         ker = np.ones((p.bleed_kernel, p.bleed_kernel), np.uint8)
