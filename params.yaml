@@ -189,6 +189,7 @@ calib:
     footprint_margin_px: 0.05
     min_depth_m: 0.0001
     slope_correction: true
+    slope_max_pixels: 200000
     slope_edge_rel: 0.05
     bleed_filter: edge
     bleed_kernel: 3

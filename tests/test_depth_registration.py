@@ -174,3 +174,17 @@ def test_slope_correction_on_a_tilted_plane():
             assert np.median(err) < tol and np.percentile(err, 99) < 5 * tol
         else:
             assert np.median(err) > 0.0005  # without it, the footprint offsets show on the slope
+
+
+def test_slope_correction_only_up_to_slope_max_pixels():
+    """640x480 RGB is above the default limit (speed): identical to no correction; a higher limit applies it."""
+    Kd, Kc = _K(300, 160, 120), _K(610, 320, 240)
+    v, u = np.mgrid[0:240, 0:320].astype(np.float32)
+    depth = (0.8 + 0.004 * u + 0.002 * v).astype(np.float32)  # slanted plane-like ramp
+    T = make_T(so3_exp([0.0, 0.01, 0.0]), [0.02, 0.0, 0.0])
+    size = (480, 640)
+    assert size[0] * size[1] > RegistrationParams().slope_max_pixels
+    off = register_depth(depth, Kd, T, Kc, size, RegistrationParams(slope_correction=False))
+    np.testing.assert_array_equal(register_depth(depth, Kd, T, Kc, size), off)
+    on = register_depth(depth, Kd, T, Kc, size, RegistrationParams(slope_max_pixels=10**7))
+    assert np.abs(on - off)[(on > 0) & (off > 0)].max() > 1e-4

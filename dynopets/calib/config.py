@@ -16,6 +16,8 @@ class RegistrationParams(Section):
     footprint_margin_px: float = Field(0.05, ge=0, le=0.5, description="footprint half-width enlargement (RGB px) closing tiling gaps")
     min_depth_m: float = Field(1e-4, gt=0, description="points nearer than this to the RGB camera are dropped")
     slope_correction: bool = Field(True, description="first-order depth at each covered pixel (local depth gradient)")
+    slope_max_pixels: int = Field(
+        200_000, ge=0, description="apply the slope correction only to RGB images of at most this many pixels (speed at 640x480)")
     slope_edge_rel: float = Field(0.05, gt=0, description="no gradient across a neighbour depth jump above this fraction of z")
     bleed_filter: Literal["edge", "opening", "off"] = Field(
         "edge", description="edge: zero far pixels next to a much nearer one; opening: only far specks narrower than the kernel")

@@ -18,7 +18,8 @@ modes:
 ``point``
     Nearest pixel only (the classic forward warp; pinholes when ``f_c > f_d``).
 
-Slope correction (default): the sample's depth is its value at the projected
+Slope correction (default up to ``slope_max_pixels`` RGB pixels, i.e. 320x240 but
+not 640x480, where it would halve the speed for 0.4 mm): the sample's depth is its value at the projected
 centre; on a slanted surface a covered pixel up to ~0.8 px away sees another
 depth. Each covered pixel gets ``z + g_u du + g_v dv`` with the depth gradient
 per RGB pixel from central differences in the depth image (zero across depth
@@ -192,7 +193,7 @@ def register_depth(
     nu -= u0
     nv -= v0
     nu *= ok
-    if p.slope_correction:  # first-order depth at each covered pixel centre instead of the sample's
+    if p.slope_correction and H * W <= p.slope_max_pixels:  # first-order depth at each covered pixel centre
         gu, gv = _slopes(zc, ok, (hd, wd), np.float32(p.slope_edge_rel), K_c[0, 0] / K_d[0, 0], K_c[1, 1] / K_d[1, 1])
         with np.errstate(invalid="ignore", over="ignore"):  # invalid samples (nu = 0) go to the dump slot
             du0 = u0.astype(np.float32)
