@@ -470,6 +470,10 @@ release:
   visib_delta_mm: 15.0
   visib_delta_low_mm: 5.0
   visib_hole_radius_px: 6.0
+  visib_self_radius_px: 0
+  visib_occluder_min_px: 8
+  visib_hole_ray_test: true
+  visib_bleed_filter: "off"
   visib_mode: bop19
   render_canvas_factor: 3
   rgb_copy: true

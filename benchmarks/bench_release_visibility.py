@@ -8,8 +8,11 @@ Exact reference:
 - ``--source box``: the hand-built box/plane scene of the tests with its analytic visibility.
 
     python benchmarks/bench_release_visibility.py [--source sim|box] [--frames 60] [--figures docs/figures]
+    python benchmarks/bench_release_visibility.py --cases mug:0:58 can:1:38 bottle:2:38 camera:3:38 bowl:4:38
 
-Prints the mean / 95th percentile / max absolute error of visib_fract (acceptance: within 0.02).
+Prints the mean / 95th percentile / max absolute error of visib_fract (acceptance: every frame
+within 0.02). ``--cases OBJECT:SEED:FRAMES ...`` runs several simulated sessions and prints the
+worst case.
 """
 
 from __future__ import annotations
@@ -75,12 +78,27 @@ def main() -> None:
     ap.add_argument("--object", default=None, help="simulator object (default: the simulator's)")
     ap.add_argument("--method", choices=["hysteresis", "bop"], default=None, help="override release.visib_method")
     ap.add_argument("--figures", type=Path, default=None, help="write release_frame.png and release_visibility.png here")
+    ap.add_argument("--cases", nargs="+", default=None, metavar="OBJECT:SEED:FRAMES",
+                    help="several simulated sessions (overrides --source/--object/--seed/--frames)")
     a = ap.parse_args()
+    if a.cases:
+        worst = []
+        for c in a.cases:
+            obj, seed, frames = c.split(":")
+            print(f"--- {obj}, seed {seed}, {frames} frames")
+            worst.append((run(a, "sim", obj, int(seed), int(frames)), c))
+        print(f"worst per-frame |error| over {len(worst)} sessions: {max(worst)[0]:.4f} ({max(worst)[1]}); "
+              f"all within 0.02: {all(w <= 0.02 for w, _ in worst)}")
+        return
+    run(a, a.source, a.object, a.seed, a.frames)
+
+
+def run(a, src: str, obj: str | None, seed: int, frames: int) -> float:
+    """Export one session and print its visib_fract errors; returns the max |error|."""
     from dynopets.release.bop_json import read_bop_scene
     from dynopets.release.export import export_release
     from dynopets.release.figures import plot_frame, plot_visibility
 
-    src = a.source
     if src == "auto":
         try:
             import dynopets.sim.simulate  # noqa: F401
@@ -88,8 +106,7 @@ def main() -> None:
             src = "sim"
         except ImportError:
             src = "box"
-    seq, ref = (_sim if src == "sim" else _box)(a.root, a.frames, a.seed, a.scale if src == "sim" else 2 * a.scale,
-                                                a.object)
+    seq, ref = (_sim if src == "sim" else _box)(a.root, frames, seed, a.scale if src == "sim" else 2 * a.scale, obj)
     out = a.root / f"vis_release_{src}"
     from dynopets.config import load_params
 
@@ -121,6 +138,7 @@ def main() -> None:
         plot_visibility(out, 1, a.figures / "release_visibility.png", ref, others=others,
                         label=f"visib_fract, {rp.visib_method} test")
         print(f"figures written to {a.figures}")
+    return float(err.max())
 
 
 if __name__ == "__main__":

@@ -50,9 +50,8 @@ def test_visibility_matches_analytic_occlusion(box_release):
         assert abs(info["px_count_all"] - n_all) <= max(2, 0.002 * n_all), (i, info, n_all)
         assert info["px_count_visib"] <= info["px_count_all"]
         errs.append(abs(info["visib_fract"] - n_vis / n_all))
-    # default "hysteresis" test: the occluder edge's registration rounding can hide one pixel column,
-    # up to ~0.025 of a 320x240 silhouette; the exact BOP test is checked tightly below
-    assert max(errs) <= 0.03, errs
+    # default "hysteresis" test: the acceptance bound of issue 9
+    assert max(errs) <= 0.02, errs
     # the truncated frame: silhouette extends past the image, so visib_fract < in-image fraction
     last = sc.gt_info[N - 1][0]
     n_all, n_img, _ = analytic_counts(truth["T_o2c"][N - 1], truth["x_occ"][N - 1])

@@ -56,8 +56,7 @@ def test_visib_fract_agrees_with_exact_masks(sim_release):
     ours, ref = _fractions(rel, gt)
     err = np.abs(ours - ref)
     assert len(err) >= 20 and ref.min() < 0.97  # the hand hides part of the object
-    assert err.mean() <= 0.02, err
-    assert np.percentile(err, 90) <= 0.03, err
+    assert err.max() <= 0.02, err  # issue 9 acceptance: every frame within 0.02
 
 
 def test_hysteresis_beats_plain_bop_on_hand_occlusion(sim_release, tmp_path):

@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from dynopets.calib.config import RegistrationParams
 from dynopets.calib.depth_registration import register_depth
 from dynopets.geometry.se3 import inv_T
 from dynopets.io.atomic import atomic_dir
@@ -52,6 +53,9 @@ class SceneSummary:
     im_ids: list[int]
     n_frames: int
     visib_fract: NDArray[np.float64]
+
+
+_REG = RegistrationParams()  # the registration of the written depth/ (calib.registration defaults)
 
 
 @contextlib.contextmanager
@@ -185,14 +189,21 @@ def _frame(seq: SequenceAnnotation, i: int, tmp: Path, renderer: ModelRenderer, 
     else:
         out.png(tmp / "rgb" / f"{im:06d}.png", cv2.cvtColor(s.rgb(i), cv2.COLOR_RGB2BGR))
     rgb = s.meta.sensor.rgb
-    q = depth_to_bop(register_depth(s.depth(i), s.K_depth, s.T_d2c, K, (rgb.height, rgb.width)), scale)
+    depth_d = s.depth(i)
+    q = depth_to_bop(register_depth(depth_d, s.K_depth, s.T_d2c, K, (rgb.height, rgb.width)), scale)
     out.png(tmp / "depth" / f"{im:06d}.png", q)
     has_cam = T_w2c is not None and bool(seq.T_c2m_valid[i])
     acc.cam[im] = camera_entry(K, scale, T_w2c[i] if has_cam else None)
     if not seq.valid[i]:
         acc.gt[im], acc.info[im] = [], []
         return
-    g = gt_info(renderer, seq.T_o2c[i], K, q, params, depth_unit_mm=scale)
+    qv, cam = q, None
+    if params.visib_method == "hysteresis":
+        if params.visib_bleed_filter != _REG.bleed_filter:  # the z-buffered samples, edge bands kept
+            reg = _REG.model_copy(update={"bleed_filter": params.visib_bleed_filter})
+            qv = depth_to_bop(register_depth(depth_d, s.K_depth, s.T_d2c, K, (rgb.height, rgb.width), reg), scale)
+        cam = (np.asarray(depth_d, np.float64) * 1000.0, s.K_depth, s.T_d2c)
+    g = gt_info(renderer, seq.T_o2c[i], K, qv, params, depth_unit_mm=scale, depth_camera=cam)
     acc.gt[im] = [gt_entry(seq.T_o2c[i], seq.model.obj_id)]
     acc.info[im] = [g.info]
     out.png(tmp / "mask" / f"{im:06d}_000000.png", g.mask.astype(np.uint8) * 255)

@@ -25,6 +25,21 @@ class ReleaseParams(Section):
     visib_hole_radius_px: float = Field(
         6.0, ge=0, description="hysteresis: a pixel without depth takes the state of the nearest measured one within this"
     )
+    visib_self_radius_px: int = Field(
+        1, ge=0, le=5, description="hysteresis: occlusion is measured against the nearest model surface within this radius "
+        "(registration footprint at the object's own depth edges is not an occluder)"
+    )
+    visib_occluder_min_px: int = Field(
+        8, ge=0, description="hysteresis: a connected weak region of at least this many pixels is an occluder without "
+        "a strong pixel (0: off)"
+    )
+    visib_hole_ray_test: bool = Field(
+        True, description="hysteresis: decide holes of the registered depth along the raw depth camera's ray when possible"
+    )
+    visib_bleed_filter: Literal["off", "edge", "opening"] = Field(
+        "off", description="hysteresis: bleed filter of the registration the test reads (depth/ keeps calib's 'edge'); "
+        "off keeps the z-buffered samples of the band beside every occluder edge"
+    )
     visib_mode: Literal["bop19", "bop18"] = Field(
         "bop19", description="bop19: pixels without depth (beyond the hole radius) count as visible; bop18: as not visible"
     )

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from dynopets.release.config import ReleaseParams
 from dynopets.release.model import ObjectModel
-from dynopets.release.occlusion import ray_norm, visible_bop, visible_hysteresis
+from dynopets.release.occlusion import hole_state_from_depth_camera, ray_norm, visible_bop, visible_hysteresis
 
 
 @dataclass(frozen=True)
@@ -182,6 +182,7 @@ def gt_info(
     depth_scene: NDArray,
     params: ReleaseParams,
     depth_unit_mm: float = 1.0,
+    depth_camera: tuple[NDArray, NDArray, NDArray] | None = None,
 ) -> GtInfo:
     """``scene_gt_info`` entry and masks of one annotation (work proportional to the silhouette).
 
@@ -200,6 +201,10 @@ def gt_info(
         ``visib_hole_radius_px``, ``visib_mode``, ``render_canvas_factor``.
     depth_unit_mm : float
         mm per unit of ``depth_scene`` (the BOP ``depth_scale`` for a raw PNG).
+    depth_camera : (depth_d_mm, K_d, T_d2c), optional
+        Raw depth (mm, depth camera), its matrix and the depth -> RGB extrinsic (m): holes of the
+        registered depth are then tested along the depth camera's ray
+        (:func:`~dynopets.release.occlusion.hole_state_from_depth_camera`, ``hysteresis`` only).
 
     Returns
     -------
@@ -213,8 +218,15 @@ def gt_info(
     if params.visib_method == "bop":
         vis = visible_bop(d_s, d_m, norm, params.visib_delta_mm, params.visib_mode)
     else:
+        hs = None
+        if depth_camera is not None and params.visib_hole_ray_test:
+            hole = d_s <= 0
+            hs = np.full(len(d_s), -1, np.int8)
+            hs[hole] = hole_state_from_depth_camera(r.u[hole], r.v[hole], d_m[hole], K, depth_camera[0], depth_camera[1],
+                                                    depth_camera[2], params.visib_delta_low_mm, params.visib_delta_mm)
         vis = visible_hysteresis(r.u, r.v, d_s, d_m, norm, params.visib_delta_mm, params.visib_delta_low_mm,
-                                 params.visib_hole_radius_px, params.visib_mode == "bop19")
+                                 params.visib_hole_radius_px, params.visib_mode == "bop19",
+                                 params.visib_self_radius_px, params.visib_occluder_min_px, hs)
     mask = np.zeros((H, W), bool)
     mask[r.v, r.u] = True
     mask_visib = np.zeros((H, W), bool)
