@@ -168,16 +168,23 @@ def run_cmd(
 
     p = get_params(params)
     os.environ.setdefault("DYNOPETS_CACHE_DIR", str(Path(p.flow.cache_dir).resolve()))
-    from flows.release import make_task_runner, release
+    from flows.release import make_task_runner, prefect_api, release
 
     if dask_address:
         runner = "dask"
+        if not os.environ.get("PREFECT_API_URL"):
+            console.print("[yellow]warning:[/] --dask-address without PREFECT_API_URL: the run's Prefect API listens on "
+                          "127.0.0.1 only, so workers on other machines cannot report; start `prefect server start "
+                          "--host 0.0.0.0` and export PREFECT_API_URL=http://HOST:4200/api on every machine (docs/release.md)")
     sessions = _expand_sessions(sessions)
-    tr = make_task_runner(runner, workers, dask_address)
-    res = release.with_options(task_runner=tr)(sessions=list(sessions), out=out, params_file=params,
-                                                calibration=calibration, mem_limit_mb=mem_limit_mb, export=not no_export)
+    with prefect_api():  # one API for the flow, the Dask workers and every session process
+        tr = make_task_runner(runner, workers, dask_address)
+        res = release.with_options(task_runner=tr)(sessions=list(sessions), out=out, params_file=params,
+                                                    calibration=calibration, mem_limit_mb=mem_limit_mb,
+                                                    export=not no_export)
     for name, r in res["sessions"].items():
-        console.print(f"  {name}: ok in {r['wall_s']:.1f} s, peak RSS {r['peak_rss_mb']:.0f} MB", highlight=False)
+        over = "" if r.get("overhead_s") is None else f" ({r['overhead_s']:.1f} s process overhead)"
+        console.print(f"  {name}: ok in {r['wall_s']:.1f} s{over}, peak RSS {r['peak_rss_mb']:.0f} MB", highlight=False)
     for name, why in res["failed"].items():
         console.print(f"[bold red]failed:[/] {name}: {why}", highlight=False)
     if res["status"] != "complete":
