@@ -14,9 +14,12 @@ and ``diff = dist_model - dist_scene`` (positive: the scene is in front of the m
     evidence of occlusion and extends it like Canny's hysteresis thresholds: a pixel with
     ``diff > delta_low`` is hidden too when it is 8-connected to a strong pixel through such
     pixels (an occluder is a connected surface; noise alone rarely exceeds ``delta`` and needs a
-    seed to grow). A pixel without depth takes the state of the nearest measured silhouette pixel
-    within ``hole_radius`` pixels (holes at an occluder's edge belong to it); beyond that radius
-    it follows ``bop19`` / ``bop18``. With no hole and no near-surface occluder both tests agree.
+    seed to grow). A connected weak region of at least ``min_area`` pixels is an occluder even
+    without a strong pixel (noise cannot form one). A pixel without depth is first tested along
+    the raw depth camera's ray (:func:`hole_state_from_depth_camera`); if that cannot decide, it
+    takes the state of the nearest measured silhouette pixel within ``hole_radius`` pixels, and
+    beyond that radius follows ``bop19`` / ``bop18``. With no hole and no near-surface occluder
+    both tests agree; the hysteresis test only ever adds hidden pixels to BOP's.
 """
 
 from __future__ import annotations
