@@ -85,7 +85,8 @@ sim:
   mask_missing_frames: 0  # frames with an empty mask (a check defect)
   fp_rot_sigma_deg: 0.5  # stationary rotation jitter sigma per axis (deg)
   fp_trans_sigma_m: [0.0015, 0.0015, 0.003]  # translation jitter sigma, camera x y z (m)
-  fp_ar_coeff: 0.85  # AR(1) coefficient of the jitter (per frame)
+  fp_ar_coeff: 0.85  # AR(1) coefficient of the slow wander part of the error (per frame)
+  fp_white_frac: 0.7  # fraction of the error variance that is white jitter (the rest is the AR(1) wander)
   fp_outlier_rate: 0.01  # fraction of isolated gross outliers
   fp_outlier_rot_deg: [15.0, 180.0]  # outlier rotation error range (deg)
   fp_outlier_trans_m: [0.02, 0.1]  # outlier translation error range (m)
@@ -261,7 +262,7 @@ absolute:
     meas_sigma_t_m: [0.0015, 0.0015, 0.003]
     meas_sigma_rot_deg: 0.5
     meas_corr_time_s: 0.4
-    meas_white_frac: 0.2
+    meas_white_frac: 0.7  # matches the simulator (sim.fp_white_frac); tune to the estimator at hand
     score_power: 0.0
     score_min: 0.05
     init_sigma_v: 0.5
@@ -490,6 +491,7 @@ flow:
   tracks_source: auto
   write_rrd: true
   write_video: true
+  video_preset: veryfast  # x264 preset of overlay.mp4
 
 dataset:  # the sessions of a release: read by dvc.yaml (foreach) and `dynopets dataset ...`
   sessions_dir: data/sessions  # raw sessions (DVC-tracked): <sessions_dir>/<name>

@@ -140,7 +140,8 @@ def ar_sweep(sess: Path, coeffs=(0.0, 0.5, 0.7, 0.85, 0.95), seeds=(0, 1, 2)) ->
 
     The simulator's FoundationPose error model (``dynopets.sim.estimators.foundationpose``) is
     re-drawn on the session's true trajectory with ``fp_ar_coeff`` varied and no outliers; the
-    smoother uses the matching correlation time ``tau = -dt / ln(a)`` (white model for a = 0).
+    smoother uses the matching correlation time ``tau = -dt / ln(a)`` (white model for a = 0); the
+    white fraction stays at ``sim.fp_white_frac`` (the smoother's ``meas_white_frac`` from params).
     """
     from dynopets.sim.estimators import foundationpose
 
@@ -168,6 +169,37 @@ def ar_sweep(sess: Path, coeffs=(0.0, 0.5, 0.7, 0.85, 0.95), seeds=(0, 1, 2)) ->
         print(f"  fp_ar_coeff {a:4.2f} (tau {tau:5.3f} s): ATE {m[0]:.3f}  rot {m[1]:.3f}  RPE-rot {m[2]:.3f}  (mean of {len(seeds)} draws)")
 
 
+def white_sweep(sess: Path, fracs=(0.0, 0.3, 0.5, 0.7, 0.85, 1.0), seeds=(0, 1, 2)) -> None:
+    """ATE ratio vs the white fraction of the estimator's error (``sim.fp_white_frac``), smoother matched.
+
+    Same re-draw as :func:`ar_sweep`, with ``fp_ar_coeff`` at its default and the smoother's
+    ``meas_white_frac`` set to the simulated fraction (white model for 1.0).
+    """
+    from dynopets.absolute.evaluate import pose_errors, rpe_rotation_deg
+    from dynopets.sim.estimators import foundationpose
+
+    gt = load_ground_truth(sess)
+    P = load_params()
+    print(f"white-fraction sweep on {sess.name}'s true trajectory (no outliers), refined/raw ratios:")
+    for f in fracs:
+        sp = P.sim.model_copy(update={"fp_white_frac": f, "fp_outlier_rate": 0.0, "fp_bursts": 0})
+        upd = {"meas_white_frac": f} if f < 1.0 else {"meas_corr_time_s": 0.0}
+        q = P.absolute.smoother.model_copy(update=upd if f > 0 else {"meas_white_frac": 0.05})
+        r = []
+        for sd in seeds:
+            T, _ = foundationpose(gt.T_o2c, np.ones(len(gt.T_o2c)), sp, np.random.default_rng(sd), [], [])
+            est = AbsoluteEstimates(gt.frame_index, gt.t_device, T, np.ones(len(T)), np.ones(len(T), bool), "sim")
+            res = smooth_estimates(est, q)
+            te0, re0 = pose_errors(T, gt.T_o2c)
+            te1, re1 = pose_errors(res.T_refined, gt.T_o2c)
+            r.append((te1.mean() / te0.mean(), re1.mean() / re0.mean(),
+                      np.nanmean(rpe_rotation_deg(res.T_refined, gt.T_o2c)) / np.nanmean(rpe_rotation_deg(T, gt.T_o2c)),
+                      np.mean(te1 - te0 > 1e-3)))
+        m = np.mean(r, axis=0)
+        print(f"  fp_white_frac {f:4.2f}: ATE {m[0]:.3f}  rot {m[1]:.3f}  RPE-rot {m[2]:.3f}  "
+              f"frames worse by > 1 mm {100 * m[3]:.1f} %  (mean of {len(seeds)} draws)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", type=Path, default=Path("/tmp/dynopets-bench-abs"))
@@ -176,6 +208,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="also write all figures as JSON")
     ap.add_argument("--figure", type=Path, default=None, help="PNG of raw vs refined errors of the first session")
     ap.add_argument("--ar-sweep", action="store_true", help="also sweep the jitter correlation on the first session")
+    ap.add_argument("--white-sweep", action="store_true", help="also sweep the white fraction of the error on the first session")
     args = ap.parse_args()
     P = load_params().absolute.smoother
     variants = {"coloured (params.yaml)": P, "white noise model": P.model_copy(update={"meas_corr_time_s": 0.0})}
@@ -215,6 +248,9 @@ def main() -> None:
     if args.ar_sweep:
         obj, seed = args.specs[0].split(":")
         ar_sweep(session(args.root, obj, int(seed), args.frames))
+    if args.white_sweep:
+        obj, seed = args.specs[0].split(":")
+        white_sweep(session(args.root, obj, int(seed), args.frames))
     if args.json:
         args.json.write_text(json.dumps(allf, indent=1))
 

@@ -54,11 +54,11 @@ def test_fp_jitter_scale_and_symmetry_flips():
     rms_t = np.sqrt(np.mean(dt[normal] ** 2))
     assert abs(rms_r - np.sqrt(3) * p.fp_rot_sigma_deg) < 0.15 * np.sqrt(3) * p.fp_rot_sigma_deg
     assert abs(rms_t - np.linalg.norm(p.fp_trans_sigma_m)) < 0.15 * np.linalg.norm(p.fp_trans_sigma_m)
-    # temporally correlated: lag-1 autocorrelation of the x translation error near fp_ar_coeff
+    # white jitter + AR(1) wander: lag-1 autocorrelation of the x translation error near (1 - white_frac) * a
     pairs = normal[np.isin(normal + 1, normal)]
     e = (T_est[:, 0, 3] - T_gt[:, 0, 3])[pairs]
     e1 = (T_est[:, 0, 3] - T_gt[:, 0, 3])[pairs + 1]
-    assert abs(np.corrcoef(e, e1)[0, 1] - p.fp_ar_coeff) < 0.1
+    assert abs(np.corrcoef(e, e1)[0, 1] - (1.0 - p.fp_white_frac) * p.fp_ar_coeff) < 0.1
     assert len(ev["fp_outlier"]) == round(p.fp_outlier_rate * n)
     # flips: large plain rotation error, but the symmetry axis and the position agree
     f = np.array(ev["fp_flip"])

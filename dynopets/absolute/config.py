@@ -25,7 +25,7 @@ class SmootherParams(Section):
     )
     meas_sigma_rot_deg: float = Field(0.5, gt=0, description="measurement std of the rotation, each body axis (deg)")
     meas_corr_time_s: float = Field(0.4, ge=0, description="correlation time of the estimator's error (s); 0 = white noise")
-    meas_white_frac: float = Field(0.2, gt=0, le=1, description="fraction of the error variance that is white (the rest is correlated)")
+    meas_white_frac: float = Field(0.7, gt=0, le=1, description="fraction of the error variance that is white (the rest is correlated)")
     score_power: float = Field(0.0, ge=0, description="measurement covariance x (1/score)^(2*power); 0 = ignore scores")
     score_min: float = Field(0.05, gt=0, le=1, description="scores are clipped to [score_min, 1] before scaling")
     init_sigma_v: float = Field(0.5, gt=0, description="prior std of the initial linear velocity (m/s)")

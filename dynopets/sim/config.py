@@ -124,7 +124,9 @@ class SimParams(Section):
     # ---------------------------------------------------------------- FoundationPose-like estimates
     fp_rot_sigma_deg: float = Field(0.5, ge=0, description="stationary rotation jitter sigma per axis (deg)")
     fp_trans_sigma_m: tuple[float, float, float] = Field((0.0015, 0.0015, 0.003), description="translation jitter sigma, camera x y z (m)")
-    fp_ar_coeff: float = Field(0.85, ge=0, lt=1, description="AR(1) coefficient of the jitter (per frame)")
+    fp_ar_coeff: float = Field(0.85, ge=0, lt=1, description="AR(1) coefficient of the slow (wander) part of the error (per frame)")
+    fp_white_frac: float = Field(
+        0.7, ge=0, le=1, description="fraction of the error variance that is white frame-to-frame jitter (the rest is the AR(1) wander)")
     fp_outlier_rate: float = Field(0.01, ge=0, le=0.2, description="fraction of isolated gross outliers")
     fp_outlier_rot_deg: Range = Field((15.0, 180.0), description="outlier rotation error range (deg)")
     fp_outlier_trans_m: Range = Field((0.02, 0.10), description="outlier translation error range (m)")

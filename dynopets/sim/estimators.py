@@ -107,7 +107,9 @@ def foundationpose(T_o2c: Arr, speed: Arr, p: SimParams, rng: np.random.Generato
         Rows (not frame indices) of ``fp_outlier``, ``fp_burst``, ``fp_flip``.
     """
     n = len(T_o2c)
-    jit = ar1(rng, n, np.r_[np.full(3, np.radians(p.fp_rot_sigma_deg)), p.fp_trans_sigma_m], p.fp_ar_coeff)
+    sig = np.r_[np.full(3, np.radians(p.fp_rot_sigma_deg)), p.fp_trans_sigma_m]
+    # white jitter + AR(1) wander with the same total stationary sigma (lag-1 correlation (1 - f) a)
+    jit = np.sqrt(p.fp_white_frac) * rng.normal(size=(n, 6)) * sig + np.sqrt(1.0 - p.fp_white_frac) * ar1(rng, n, sig, p.fp_ar_coeff)
     w, v = jit[:, :3].copy(), jit[:, 3:].copy()
     free = np.ones(n, bool)
     free[0] = False  # the first frame registers cleanly
