@@ -350,6 +350,8 @@ relative:
   mask_dilate_px: 3
   # edges and registration
   skips: [2, 5]              # skip edges (i, i+k) besides the consecutive ones
+  workers: 2                 # worker processes for the edges (row ranges; the result is identical)
+  min_rows_per_worker: 100   # shorter sessions run in-process (process start-up ~2 s)
   ransac_iters: 200
   ransac_inlier_m: 0.005
   ransac_min_side_m: 0.01

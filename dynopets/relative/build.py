@@ -159,6 +159,97 @@ def apply_correlation(results: list[EdgeResult], params: RelativeParams) -> NDAr
     return theta
 
 
+def edge_loop(
+    obs_fn: Callable[[int], FrameObs],
+    frame_ids: NDArray[np.int64],
+    times: NDArray[np.float64],
+    params: RelativeParams,
+    base: list[int],
+    lo: int = 0,
+    hi: int | None = None,
+    progress: bool = False,
+) -> tuple[list[EdgeResult], list[tuple[int, int]], NDArray[np.int64]]:
+    """Solve the edges ending at rows ``lo <= j < hi`` (rows ``lo - max skip`` on are observed).
+
+    Returns
+    -------
+    results : list of EdgeResult
+    rows : list of (i_row, j_row)
+    n_points : ndarray, shape (hi - lo,)
+        Back-projected tracks per row ``j``.
+    """
+    T = len(frame_ids)
+    hi = T if hi is None else hi
+    steps = sorted({1, *[int(k) for k in params.skips if int(k) >= 1]})
+    window: deque[FrameObs] = deque(maxlen=steps[-1] + 1)
+    for r in range(max(0, lo - steps[-1]), lo):
+        window.append(obs_fn(r))
+    results: list[EdgeResult] = []
+    rows: list[tuple[int, int]] = []
+    n_points = np.zeros(hi - lo, np.int64)
+    it = range(lo, hi)
+    if progress:
+        from rich.progress import track as rich_track
+
+        it = rich_track(it, description="relative edges", transient=True)
+    for jrow in it:
+        ob = obs_fn(jrow)
+        n_points[jrow - lo] = len(ob.ids)
+        window.append(ob)
+        for k in steps:
+            if jrow - k < 0:
+                continue
+            a = window[-1 - k]
+            i_id, j_id = int(frame_ids[jrow - k]), int(frame_ids[jrow])
+            rng = np.random.default_rng([*base, i_id, j_id])
+            res = solve_edge(a, ob, float(times[jrow] - times[jrow - k]), params, rng)
+            if res.reason:
+                log.info("edge (%d, %d) rejected: %s", i_id, j_id, res.reason)
+            results.append(res)
+            rows.append((jrow - k, jrow))
+    return results, rows, n_points
+
+
+def finish_edges(
+    results: list[EdgeResult],
+    rows: list[tuple[int, int]],
+    n_points: NDArray[np.int64],
+    frame_ids: NDArray[np.int64],
+    params: RelativeParams,
+    require_accepted: bool = True,
+) -> BuildResult:
+    """Session-level error correlation, information and checks over all solved edges."""
+    T = len(frame_ids)
+    if T > 0 and n_points.max(initial=0) == 0:
+        raise RelativeError(
+            "no valid depth under any track in any frame: check that the depth images are non-empty, that "
+            "tracks lie on the object (image size, --src-size) and the depth_min_m/depth_max_m parameters"
+        )
+    corr = apply_correlation(results, params)
+    rows_a = np.asarray(rows, np.int64).reshape(-1, 2)
+    E = len(results)
+    edges = RelativeEdges(
+        i=frame_ids[rows_a[:, 0]].astype(np.int64) if E else np.zeros(0, np.int64),
+        j=frame_ids[rows_a[:, 1]].astype(np.int64) if E else np.zeros(0, np.int64),
+        Z=np.array([r.Z for r in results]).reshape(E, 4, 4),
+        info=np.array([r.info for r in results]).reshape(E, 6, 6),
+        n_inliers=np.array([r.n_inliers for r in results], np.int64),
+        rmse=np.array([r.rmse for r in results], np.float64),
+        reason=[r.reason for r in results],
+    )
+    out = BuildResult(edges=edges, results=results, rows=rows_a, n_points=n_points, correlation=corr)
+    counts = out.reason_counts()
+    if counts:
+        log.warning("%d of %d edges rejected: %s", sum(counts.values()), E, dict(counts))
+    if require_accepted and (E == 0 or not edges.accepted.any()):
+        examples = "; ".join(f"({i}, {j}) {r}" for i, j, r in list(zip(edges.i, edges.j, edges.reason))[:5])
+        raise RelativeError(
+            f"all {E} relative edges were rejected ({dict(counts) or 'no frame pairs'}); e.g. {examples}. "
+            "Check the tracks (do they lie on the object?), the depth, and the relative.* thresholds in params.yaml"
+        )
+    return out
+
+
 def build_edges_from_obs(
     obs_fn: Callable[[int], FrameObs],
     frame_ids: NDArray[np.int64],
@@ -189,61 +280,9 @@ def build_edges_from_obs(
     -------
     result : BuildResult
     """
-    T = len(frame_ids)
-    steps = sorted({1, *[int(k) for k in params.skips if int(k) >= 1]})
-    window: deque[FrameObs] = deque(maxlen=steps[-1] + 1)
     base = [seed] if isinstance(seed, int) else list(seed)
-    results: list[EdgeResult] = []
-    rows: list[tuple[int, int]] = []
-    n_points = np.zeros(T, np.int64)
-    it = range(T)
-    if progress:
-        from rich.progress import track as rich_track
-
-        it = rich_track(it, description="relative edges", transient=True)
-    for jrow in it:
-        ob = obs_fn(jrow)
-        n_points[jrow] = len(ob.ids)
-        window.append(ob)
-        for k in steps:
-            if jrow - k < 0:
-                continue
-            a = window[-1 - k]
-            i_id, j_id = int(frame_ids[jrow - k]), int(frame_ids[jrow])
-            rng = np.random.default_rng([*base, i_id, j_id])
-            res = solve_edge(a, ob, float(times[jrow] - times[jrow - k]), params, rng)
-            if res.reason:
-                log.info("edge (%d, %d) rejected: %s", i_id, j_id, res.reason)
-            results.append(res)
-            rows.append((jrow - k, jrow))
-    if T > 0 and n_points.max(initial=0) == 0:
-        raise RelativeError(
-            "no valid depth under any track in any frame: check that the depth images are non-empty, that "
-            "tracks lie on the object (image size, --src-size) and the depth_min_m/depth_max_m parameters"
-        )
-    corr = apply_correlation(results, params)
-    rows_a = np.asarray(rows, np.int64).reshape(-1, 2)
-    E = len(results)
-    edges = RelativeEdges(
-        i=frame_ids[rows_a[:, 0]].astype(np.int64) if E else np.zeros(0, np.int64),
-        j=frame_ids[rows_a[:, 1]].astype(np.int64) if E else np.zeros(0, np.int64),
-        Z=np.array([r.Z for r in results]).reshape(E, 4, 4),
-        info=np.array([r.info for r in results]).reshape(E, 6, 6),
-        n_inliers=np.array([r.n_inliers for r in results], np.int64),
-        rmse=np.array([r.rmse for r in results], np.float64),
-        reason=[r.reason for r in results],
-    )
-    out = BuildResult(edges=edges, results=results, rows=rows_a, n_points=n_points, correlation=corr)
-    counts = out.reason_counts()
-    if counts:
-        log.warning("%d of %d edges rejected: %s", sum(counts.values()), E, dict(counts))
-    if require_accepted and (E == 0 or not edges.accepted.any()):
-        examples = "; ".join(f"({i}, {j}) {r}" for i, j, r in list(zip(edges.i, edges.j, edges.reason))[:5])
-        raise RelativeError(
-            f"all {E} relative edges were rejected ({dict(counts) or 'no frame pairs'}); e.g. {examples}. "
-            "Check the tracks (do they lie on the object?), the depth, and the relative.* thresholds in params.yaml"
-        )
-    return out
+    results, rows, n_points = edge_loop(obs_fn, frame_ids, times, params, base, progress=progress)
+    return finish_edges(results, rows, n_points, frame_ids, params, require_accepted)
 
 
 def build_edges(
@@ -288,6 +327,26 @@ def build_edges(
             f"tracks row {bad} is frame {int(tracks.frame_index[bad])} but frames.csv row {bad} is frame "
             f"{int(session.frame_ids[bad])}; the tracks were made for other frames (re-run the tracker)"
         )
+    extent = object_extent_m(session)
+    if depth_fn is None and params.workers > 1 and session.n_frames >= 2 * params.min_rows_per_worker:
+        from dynopets.relative.parallel import parallel_edge_loop
+
+        base = [seed] if isinstance(seed, int) else list(seed)
+        results, rows, n_points = parallel_edge_loop(session.root, tracks, params, base, extent, params.workers, progress)
+        return finish_edges(results, rows, n_points, session.frame_ids, params, require_accepted)
+    obs_fn = session_obs_fn(session, tracks, params, extent, depth_fn)
+    return build_edges_from_obs(obs_fn, session.frame_ids, session.timestamps, params, seed, progress, require_accepted)
+
+
+def session_obs_fn(
+    session: Session,
+    tracks: Tracks,
+    params: RelativeParams,
+    extent: float | None,
+    depth_fn: Callable[[int], NDArray] | None = None,
+) -> Callable[[int], FrameObs]:
+    """``obs_fn(row) -> FrameObs`` of a session: registered depth under the tracks, mask, depth band."""
+    W, H = session.meta.sensor.rgb.width, session.meta.sensor.rgb.height
     K = session.K_rgb
     if depth_fn is None:
         Kd, T_d2c = session.K_depth, session.T_d2c
@@ -295,9 +354,7 @@ def build_edges(
         def depth_fn(row: int) -> NDArray:
             return register_depth(session.depth(row), Kd, T_d2c, K, (H, W))
 
-    extent = object_extent_m(session)
     band = params.depth_band_m if extent is None else params.depth_band_factor * extent
-
     st = params.noise.structure_tensor
     use_st = st == "always" or (st == "builtin" and tracks.source == "builtin-lk")
 
@@ -305,4 +362,4 @@ def build_edges(
         gray = cv2.cvtColor(session.rgb(row), cv2.COLOR_RGB2GRAY) if use_st else None
         return observe(row, tracks, depth_fn(row), K, session.mask(row), params, band, gray)
 
-    return build_edges_from_obs(obs_fn, session.frame_ids, session.timestamps, params, seed, progress, require_accepted)
+    return obs_fn

@@ -1,0 +1,66 @@
+"""Relative edges in parallel worker processes, split by contiguous row ranges.
+
+Each worker solves the edges ending in its range ``[lo, hi)``, observing the ``max skip`` rows
+before ``lo`` again for its sliding window. Every edge's RANSAC seed depends only on
+``(seed, i, j)``, and the chunks are concatenated in row order, so the result is identical to
+the sequential loop of :func:`dynopets.relative.build.edge_loop` (tested).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dynopets.relative.config import RelativeParams
+from dynopets.relative.solve import EdgeResult
+from dynopets.relative.tracks import Tracks
+
+
+def chunk_bounds(n_rows: int, workers: int) -> list[tuple[int, int]]:
+    """Contiguous ``[lo, hi)`` row ranges of near-equal length, shape ``workers`` (empty ones dropped)."""
+    cuts = np.linspace(0, n_rows, workers + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+
+def _chunk(root: str, tracks: Tracks, params: RelativeParams, base: list[int], extent: float | None,
+           lo: int, hi: int) -> tuple[list[EdgeResult], list[tuple[int, int]], NDArray[np.int64]]:
+    from dynopets.relative.build import edge_loop, session_obs_fn
+    from dynopets.session.loader import Session
+
+    s = Session(root)
+    obs_fn = session_obs_fn(s, tracks, params, extent)
+    return edge_loop(obs_fn, s.frame_ids, s.timestamps, params, base, lo, hi)
+
+
+def parallel_edge_loop(
+    root: str | os.PathLike,
+    tracks: Tracks,
+    params: RelativeParams,
+    base: list[int],
+    extent: float | None,
+    workers: int,
+    progress: bool = False,
+) -> tuple[list[EdgeResult], list[tuple[int, int]], NDArray[np.int64]]:
+    """:func:`~dynopets.relative.build.edge_loop` over all rows of the session at ``root``, in ``workers`` processes.
+
+    Returns
+    -------
+    results, rows, n_points
+        As :func:`~dynopets.relative.build.edge_loop` for ``lo = 0, hi = T``.
+    """
+    from dynopets.session.loader import Session
+
+    n = Session(root).n_frames
+    bounds = chunk_bounds(n, workers)
+    # spawn: the caller may run in a thread pool (Prefect); forking a threaded process is unsafe
+    with ProcessPoolExecutor(max_workers=len(bounds), mp_context=mp.get_context("spawn")) as ex:
+        futs = [ex.submit(_chunk, str(root), tracks, params, base, extent, lo, hi) for lo, hi in bounds]
+        parts = [f.result() for f in futs]
+    results = [r for p in parts for r in p[0]]
+    rows = [r for p in parts for r in p[1]]
+    n_points = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0, np.int64)
+    return results, rows, n_points

@@ -1,0 +1,43 @@
+"""Process-parallel edges equal the sequential loop exactly (seeds per edge, row-ordered merge)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dynopets.config import load_params
+from dynopets.relative.build import build_edges, session_seed
+from dynopets.relative.parallel import chunk_bounds
+from dynopets.relative.tracks import import_tracks
+from dynopets.session import Session
+
+
+def test_chunk_bounds_cover_rows_once():
+    for n, w in ((10, 3), (7, 7), (5, 8), (1000, 2)):
+        b = chunk_bounds(n, w)
+        assert b[0][0] == 0 and b[-1][1] == n
+        assert all(x[1] == y[0] for x, y in zip(b[:-1], b[1:]))
+        assert all(hi > lo for lo, hi in b)
+
+
+@pytest.mark.slow
+def test_parallel_edges_identical_to_sequential(tmp_path: Path):
+    from dynopets.sim.simulate import simulate_session
+
+    P = load_params()
+    sp = P.sim.model_copy(update={"width": 320, "height": 240})
+    root = simulate_session(tmp_path / "s", sp, frames=40, seed=5, object_name="box")
+    s = Session(root)
+    size = (s.meta.sensor.rgb.width, s.meta.sensor.rgb.height)
+    tr = import_tracks(s.root / s.meta.estimates.cotracker, "cotracker", size, size)
+    seed = session_seed(P.seed, s.name)
+    seq = build_edges(s, tr, P.relative.model_copy(update={"workers": 1}), seed=seed)
+    par = build_edges(s, tr, P.relative.model_copy(update={"workers": 3, "min_rows_per_worker": 5}), seed=seed)
+    a, b = seq.edges, par.edges
+    assert len(a.i) == len(b.i) > 0
+    assert np.array_equal(a.i, b.i) and np.array_equal(a.j, b.j)
+    assert np.array_equal(a.Z, b.Z) and np.array_equal(a.info, b.info)
+    assert a.reason == b.reason
+    assert np.array_equal(seq.n_points, par.n_points)
