@@ -5,7 +5,10 @@ flow on a fresh cache, once with imported estimates (FoundationPose-style poses
 and CoTracker-style tracks) and once with the built-in estimator and tracker.
 Prints frames/s per mode, the per-stage compute times and the accuracy table.
 
-    python benchmarks/bench_annotate.py [--frames 500] [--modes imported builtin] [--object mug]
+    python benchmarks/bench_annotate.py [--frames 500] [--modes imported builtin] [--object mug] [--with-mocap]
+
+Sessions are reused when present under --root. Without --with-mocap the flow has no calibration, so the
+clock sync / VO stage does not run.
 """
 
 from __future__ import annotations
@@ -32,10 +35,20 @@ def main() -> None:
     ap.add_argument("--object", default="mug")
     ap.add_argument("--modes", nargs="+", default=["imported", "builtin"])
     ap.add_argument("--root", type=Path, default=ROOT / "data" / "bench")
+    ap.add_argument("--with-mocap", action="store_true",
+                    help="also simulate a calibration session of the same rig and pass it (adds hand-eye, VO clock sync, T_c2m)")
     a = ap.parse_args()
     sess = a.root / f"annotate_{a.object}_{a.frames}_{a.seed}"
-    subprocess.run([sys.executable, "-m", "dynopets", "simulate", str(sess), "--frames", str(a.frames), "--seed", str(a.seed),
-                    "--object", a.object], check=True)
+    if not (sess / "ground_truth").exists():
+        subprocess.run([sys.executable, "-m", "dynopets", "simulate", str(sess), "--frames", str(a.frames), "--seed", str(a.seed),
+                        "--object", a.object, "--rig-seed", str(a.seed)], check=True)
+    extra: list[str] = []
+    if a.with_mocap:
+        calib = a.root / f"annotate_calib_{a.seed}"
+        if not (calib / "ground_truth").exists():
+            subprocess.run([sys.executable, "-m", "dynopets", "simulate", str(calib), "--kind", "calibration", "--frames", "120",
+                            "--seed", str(100 + a.seed), "--rig-seed", str(a.seed)], check=True)
+        extra = ["--calibration-session", str(calib)]
     for mode in a.modes:
         work = a.root / f"annotate_run_{mode}"
         shutil.rmtree(work, ignore_errors=True)
@@ -49,7 +62,7 @@ def main() -> None:
         pf.write_text(yaml.safe_dump(doc, sort_keys=False))
         env = dict(os.environ, DYNOPETS_CACHE_DIR=str(work / "cache"))
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(sess), "--out", str(work / "out"), "--params", str(pf)],
+        subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(sess), "--out", str(work / "out"), "--params", str(pf), *extra],
                        check=True, env=env, stderr=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
