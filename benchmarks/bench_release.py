@@ -112,6 +112,7 @@ def main() -> None:
           f"({root / 'sessions'})")
     P = yaml.safe_load((ROOT / "params.yaml").read_text())
     P["flow"]["write_video"] = bool(a.video)  # the overlay video is a diagnostic, not part of the release
+    P["relative"]["workers"] = 1  # sessions are the parallel unit: no nested edge worker processes
 
     from flows.release import prefect_api
 
