@@ -495,6 +495,7 @@ flow:
   artifacts_dir: artifacts
   absolute_source: auto
   tracks_source: auto
+  task_threads: 2  # threads of the per-session task runner (release runs with one core per session: 1)
   write_rrd: true
   write_video: true
   video_preset: veryfast  # x264 preset of overlay.mp4

@@ -105,3 +105,12 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     # the digest covers every parameter that affects results (not where caches and artifacts live)
     P_results = P.model_copy(update={"flow": P.flow.model_copy(update={"cache_dir": "", "artifacts_dir": ""})})
     return export_artifacts(dest, session, stages, timing, params_digest(P_results))
+
+
+def run_annotate(session: Path, out: Path | None = None, params_file: Path | None = None, calibration: Path | None = None,
+                 calibration_session: Path | None = None) -> Path:
+    """:func:`annotate_session` on a task runner of ``flow.task_threads`` threads (the CLI's entry point)."""
+    P = load_params(params_file)
+    fl = annotate_session.with_options(task_runner=ThreadPoolTaskRunner(max_workers=P.flow.task_threads))
+    return fl(session=session, out=out, params_file=params_file, calibration=calibration, calibration_session=calibration_session)
+

@@ -48,9 +48,9 @@ def register(app: typer.Typer) -> None:
         """Annotate a capture session: absolute + relative poses fused in a pose graph, with diagnostics."""
         p = get_params(params)
         os.environ.setdefault("DYNOPETS_CACHE_DIR", str(Path(p.flow.cache_dir).resolve()))
-        from flows.annotate import annotate_session
+        from flows.annotate import run_annotate
 
-        dest = annotate_session(session=session, out=out, params_file=params, calibration=calibration, calibration_session=calibration_session)
+        dest = run_annotate(session=session, out=out, params_file=params, calibration=calibration, calibration_session=calibration_session)
         report = json.loads((Path(dest) / "report.json").read_text())
         print_accuracy(report)
         console.print(f"artifacts: {dest}  (total {report['timing']['total']['wall_s']:.1f} s)")

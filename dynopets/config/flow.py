@@ -18,6 +18,7 @@ class FlowParams(Section):
     tracks_source: Literal["auto", "cotracker", "builtin"] = Field(
         "auto", description="auto: imported CoTracker tracks if the session has them, else the built-in tracker"
     )
+    task_threads: int = Field(2, ge=1, description="threads of the per-session task runner (1 when sessions are the parallel unit)")
     write_rrd: bool = Field(True, description="write the rerun recording session.rrd")
     write_video: bool = Field(True, description="write the box overlay overlay.mp4")
     video_preset: Literal["ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow"] = Field(
