@@ -85,7 +85,8 @@ sim:
   mask_missing_frames: 0  # frames with an empty mask (a check defect)
   fp_rot_sigma_deg: 0.5  # stationary rotation jitter sigma per axis (deg)
   fp_trans_sigma_m: [0.0015, 0.0015, 0.003]  # translation jitter sigma, camera x y z (m)
-  fp_ar_coeff: 0.85  # AR(1) coefficient of the jitter (per frame)
+  fp_ar_coeff: 0.85  # AR(1) coefficient of the slow wander part of the error (per frame)
+  fp_white_frac: 0.7  # fraction of the error variance that is white jitter (the rest is the AR(1) wander)
   fp_outlier_rate: 0.01  # fraction of isolated gross outliers
   fp_outlier_rot_deg: [15.0, 180.0]  # outlier rotation error range (deg)
   fp_outlier_trans_m: [0.02, 0.1]  # outlier translation error range (m)
@@ -267,7 +268,7 @@ absolute:
     meas_sigma_t_m: [0.0015, 0.0015, 0.003]
     meas_sigma_rot_deg: 0.5
     meas_corr_time_s: 0.4
-    meas_white_frac: 0.2
+    meas_white_frac: 0.7  # matches the simulator (sim.fp_white_frac); tune to the estimator at hand
     score_power: 0.0
     score_min: 0.05
     init_sigma_v: 0.5
@@ -355,6 +356,8 @@ relative:
   mask_dilate_px: 3
   # edges and registration
   skips: [2, 5]              # skip edges (i, i+k) besides the consecutive ones
+  workers: 2                 # worker processes for the edges (row ranges; the result is identical)
+  min_rows_per_worker: 100   # shorter sessions run in-process (process start-up ~2 s)
   ransac_iters: 200
   ransac_inlier_m: 0.005
   ransac_min_side_m: 0.01
@@ -476,6 +479,10 @@ release:
   visib_delta_mm: 15.0
   visib_delta_low_mm: 5.0
   visib_hole_radius_px: 6.0
+  visib_self_radius_px: 0
+  visib_occluder_min_px: 8
+  visib_hole_ray_test: true
+  visib_bleed_filter: "off"
   visib_mode: bop19
   render_canvas_factor: 3
   rgb_copy: true
@@ -494,8 +501,10 @@ flow:
   artifacts_dir: artifacts
   absolute_source: auto
   tracks_source: auto
+  task_threads: 2  # threads of the per-session task runner (release runs with one core per session: 1)
   write_rrd: true
   write_video: true
+  video_preset: veryfast  # x264 preset of overlay.mp4
 
 dataset:  # the sessions of a release: read by dvc.yaml (foreach) and `dynopets dataset ...`
   sessions_dir: data/sessions  # raw sessions (DVC-tracked): <sessions_dir>/<name>
