@@ -397,11 +397,17 @@ fusion:
     chain_min_support: 4
     chain_floor_mm: 6.0
     chain_floor_deg: 2.5
+    chain_sigma_z: 3.0        # chain threshold grows with the predictors' chain deviation (0 = off)
     box_window: 4
     box_degree: 2
     box_min_support: 5
     box_floor_px: 4.0
     box_irls_iterations: 3
+    edge_check: true          # reject relative edges disagreeing with the absolute poses at both ends (both pass the box test)
+    edge_floor_mm: 8.0
+    edge_floor_deg: 3.0
+    edge_frame_min_suspect: 3 # a frame disagreeing with most (and >= 3) of its edges is blamed itself: its edges stay
+    edge_segment_min_edges: 3 # ... unless they cut off a segment its own edges corroborate (a burst of bad absolute poses)
     use_residual: true
     residual_floor_mm: 6.0
     residual_floor_deg: 2.5

@@ -73,11 +73,26 @@ class ReliabilityParams(Section):
     chain_min_support: int = Field(4, ge=1, description="chain: fewer trusted predictors leave the frame undecided")
     chain_floor_mm: float = Field(6.0, ge=0)
     chain_floor_deg: float = Field(2.5, ge=0)
+    chain_sigma_z: float = Field(
+        3.0, ge=0, description="chain: a frame's threshold is sqrt(thr^2 + (z * sigma)^2), sigma = the deviation of its "
+        "predictors' chains from the relative edges' information (0 = ignore the chain's precision)",
+    )
     box_window: int = Field(4, ge=1, description="box: frames each side in the local polynomial fit of the box corners")
     box_degree: int = Field(2, ge=0, le=3, description="box: degree of the local fit in time")
     box_min_support: int = Field(5, ge=1)
     box_floor_px: float = Field(4.0, ge=0, description="box: mean corner deviation (px) always tolerated")
     box_irls_iterations: int = Field(3, ge=0, description="box: Tukey reweighting passes of the local fit")
+    edge_check: bool = Field(True, description="reject relative edges that disagree with the absolute poses at both ends when both pass the box test")
+    edge_floor_mm: float = Field(8.0, ge=0, description="edge screening: disagreement (mm) always tolerated")
+    edge_floor_deg: float = Field(3.0, ge=0, description="edge screening: disagreement (deg) always tolerated")
+    edge_frame_min_suspect: int = Field(
+        3, ge=1, description="edge screening: a frame with at least this many suspect edges, being most of its edges, is blamed "
+        "itself and its edges are kept",
+    )
+    edge_segment_min_edges: int = Field(
+        3, ge=1, description="edge screening: rejections that cut off a part of the relative graph are undone when the part has "
+        "at least this many internal edges agreeing with its absolute poses (a coherent segment of wrong absolute poses)",
+    )
     use_residual: bool = Field(True, description="also test the absolute edge's residual against the fused solution (from round 2)")
     residual_floor_mm: float = Field(6.0, ge=0)
     residual_floor_deg: float = Field(2.5, ge=0)

@@ -15,14 +15,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dynopets.fusion.config import FusionParams
+from dynopets.fusion.edgecheck import screen_edges
 from dynopets.fusion.errors import FusionError
+from dynopets.fusion.residuals import box_jitter, robust_threshold
 from dynopets.fusion.graph import (
     build_graph, check_constrained, frame_ranges, initial_values, marginal_covariances, prior_information, solve,
 )
 from dynopets.fusion.inputs import AbsolutePoses
 from dynopets.fusion.overrides import LoadedOverrides, resolve_overrides
 from dynopets.fusion.reliability import (
-    Scores, Thresholds, decide, measure, project_abs, reason_text, relative_only, update_thresholds,
+    Scores, Thresholds, chain_sigmas, decide, measure, project_abs, reason_text, relative_only, update_thresholds,
 )
 from dynopets.geometry.se3 import check_poses, GeometryError, inv_T
 from dynopets.relative.edges import RelativeEdges
@@ -68,6 +70,10 @@ class FusionResult:
     overrides : dict or None
         File, sha256 and the overridden frames.
     notes : list of str
+    edges_rejected : list of dict
+        Relative edges removed by the screening (ends, disagreement, thresholds, box scores).
+    edges_restored : list of dict
+        Edges rejected at first and restored (``restored_round``) because an end was down-weighted later.
     """
 
     frame_index: NDArray[np.int64]
@@ -89,6 +95,8 @@ class FusionResult:
     converged: bool = True
     overrides: dict | None = None
     notes: list[str] = field(default_factory=list)
+    edges_rejected: list[dict] = field(default_factory=list)
+    edges_restored: list[dict] = field(default_factory=list)
 
     @property
     def downweighted(self) -> NDArray[np.bool_]:
@@ -203,18 +211,32 @@ def fuse(
         lam = np.array([info_of[lv] for lv in level])
         return np.where(np.isfinite(custom_info) & (lam > 0), custom_info, lam)
 
-    check_constrained(frames, lam_now() > 0, ei, ej)
-    X_abs = inv_T(T_abs)
-    X = initial_values(frames, X_abs, has_abs, ei, ej, Z)
     notes: list[str] = []
+    edges_rejected: list[dict] = []
     if rp.enabled:
-        T_rel, comp = relative_only(frames, T_abs, ei, ej, Z, L, params)
         uv = project_abs(T_abs, K, box_corners_o)
         if uv is not None:
             uv[~has_abs] = np.nan
         else:
             notes.append("box-jitter criterion off: no camera intrinsics or object box given")
-        if len(ei) == 0:
+        if rp.edge_check and len(ei):
+            if uv is None:
+                notes.append("relative-edge screening off: it needs the box-jitter criterion")
+            else:
+                keep, edges_rejected = _screen(frames, T_abs, has_abs & (lam_now() > 0), level, t, uv, ei, ej, Z, rp)
+                if edges_rejected:
+                    notes.append(f"{len(edges_rejected)} relative edges rejected: they disagree with the absolute poses at both ends, "
+                                 "which pass the box test")
+    all_edges = (ei, ej, Z, L)
+    keep = np.ones(len(ei), bool) if not edges_rejected else keep
+    ei, ej, Z, L = (a[keep] for a in all_edges)
+    check_constrained(frames, lam_now() > 0, ei, ej)
+    X_abs = inv_T(T_abs)
+    X = initial_values(frames, X_abs, has_abs, ei, ej, Z)
+    if rp.enabled:
+        T_rel, comp = relative_only(frames, T_abs, ei, ej, Z, L, params)
+        csig = chain_sigmas(frames, T_rel, comp, ei, ej, L, rp)
+        if len(all_edges[0]) == 0:
             notes.append("chain criterion off: no accepted relative edge")
     thr = Thresholds()
     rounds: list[dict] = []
@@ -246,7 +268,7 @@ def fuse(
                 scores = Scores(*(np.full(n, np.nan) for _ in range(8)))
                 converged = True
                 break
-            scores = measure(T_abs, T_fused, node_info, lam > 0, T_rel, comp, trusted, t, uv, rp)
+            scores = measure(T_abs, T_fused, node_info, lam > 0, T_rel, comp, trusted, t, uv, rp, csig)
             thr = update_thresholds(thr, scores, trusted, rnd, rp)
             cand = (lam > 0) & has_abs & ~fixed
             sev, why = decide(scores, thr, cand, rp)
@@ -259,6 +281,20 @@ def fuse(
                                   "severity": round(float(sev[k]), 4), "reasons": why[k]})
             rinfo["n_new_decisions"] = len(changed)
             dirty = bool(changed)
+            if changed and not keep.all():  # a rejection assumed both ends reliable: undo it once an end is not
+                rel = np.array([lv == "reliable" for lv in level])
+                a_, b_ = np.searchsorted(frames, all_edges[0]), np.searchsorted(frames, all_edges[1])
+                back = ~keep & ~(rel[a_] & rel[b_])
+                if back.any():
+                    keep = keep | back
+                    ei, ej, Z, L = (a[keep] for a in all_edges)
+                    T_rel, comp = relative_only(frames, T_abs, ei, ej, Z, L, params)
+                    csig = chain_sigmas(frames, T_rel, comp, ei, ej, L, rp)
+                    restored = {(int(all_edges[0][e]), int(all_edges[1][e])) for e in np.flatnonzero(back)}
+                    for d in edges_rejected:
+                        if tuple(d["edge"]) in restored:
+                            d["restored_round"] = rnd
+                    rinfo["n_edges_restored"] = len(restored)
             if not changed and (rnd >= 2 or not rp.use_residual):
                 converged = True
                 break
@@ -269,18 +305,37 @@ def fuse(
             res = solve(g, frames, X, params.lm)
             X = res.X
             trusted = np.array([lv == "reliable" for lv in level]) & has_abs
-            scores = measure(T_abs, inv_T(X), node_info, lam > 0, T_rel, comp, trusted, t, uv, rp)
+            scores = measure(T_abs, inv_T(X), node_info, lam > 0, T_rel, comp, trusted, t, uv, rp, csig)
             rounds.append({"round": len(rounds) + 1, "solved": True, "lm_iterations": res.iterations, "initial_error": res.initial_error,
                            "final_error": res.final_error, "n_reliable": int(trusted.sum()), "n_new_decisions": 0, "final_only": True})
             notes.append(f"reliability did not reach a fixed point in {rp.max_rounds} rounds")
     finally:
         if bar is not None:
             bar.stop()
+    edges_restored = [d for d in edges_rejected if "restored_round" in d]
+    edges_rejected = [d for d in edges_rejected if "restored_round" not in d]
+    if edges_restored:
+        notes.append(f"{len(edges_restored)} rejected relative edges restored: an end was down-weighted later")
     cov = marginal_covariances(g, res.values, frames) if params.compute_marginals else None
     lam = lam_now()
     if ov_doc is not None and any(level[k] == "none" for k in range(n) if fixed[k]):
         notes.append(f"override dropped priors of frames {frame_ranges([int(frames[k]) for k in range(n) if fixed[k] and level[k] == 'none'])}")
     return FusionResult(
         frames, t, T_abs, has_abs, inv_T(X), cov, flag, level, lam, source, reasons, decided, scores, thr,
-        decisions, rounds, converged, ov_doc, notes,
+        decisions, rounds, converged, ov_doc, notes, edges_rejected, edges_restored,
     )
+
+
+def _screen(frames, T_abs, testable, level, t, uv, ei, ej, Z, rp) -> tuple[NDArray[np.bool_], list[dict]]:
+    """Relative-edge screening (:mod:`dynopets.fusion.edgecheck`): kept-edge mask and one record per rejection."""
+    trusted = np.array([lv == "reliable" for lv in level]) & testable
+    bx = box_jitter(uv, t, trusted, rp.box_window, rp.box_degree, rp.box_min_support, rp.box_irls_iterations)["px"]
+    box_thr = robust_threshold(bx, trusted, rp.z_threshold, rp.box_floor_px)
+    pa, pb = np.searchsorted(frames, ei), np.searchsorted(frames, ej)
+    reject, inf = screen_edges(T_abs, testable, trusted, bx, box_thr, pa, pb, Z, rp)
+    recs = [{"edge": [int(ei[e]), int(ej[e])], "source": "auto", "criterion": "edge_vs_absolute", "action": "reject",
+             "value_mm": round(float(inf["mm"][e]), 4), "value_deg": round(float(inf["deg"][e]), 4),
+             "threshold_mm": round(float(inf["threshold_mm"]), 4), "threshold_deg": round(float(inf["threshold_deg"]), 4),
+             "box_px": [round(float(bx[pa[e]]), 4), round(float(bx[pb[e]]), 4)], "box_threshold_px": round(float(box_thr), 4)}
+            for e in np.flatnonzero(reject)]
+    return ~reject, recs

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from dynopets.fusion.config import FusionParams, ReliabilityParams
 from dynopets.fusion.graph import build_graph, components, initial_values, prior_information, solve
+from dynopets.fusion.precision import chain_precision
 from dynopets.fusion.residuals import (
     absolute_residuals,
     box_jitter,
@@ -109,6 +110,8 @@ class Scores:
     residual_mm: NDArray[np.float64]
     residual_deg: NDArray[np.float64]
     residual_whitened: NDArray[np.float64]
+    chain_sigma_mm: NDArray[np.float64] | None = None
+    chain_sigma_deg: NDArray[np.float64] | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -116,6 +119,7 @@ def measure(
     T_o2c_abs: NDArray[np.float64], T_o2c_fused: NDArray[np.float64], node_info: NDArray[np.float64],
     has_prior: NDArray[np.bool_], T_o2c_rel: NDArray[np.float64], comp: NDArray[np.int64],
     trusted: NDArray[np.bool_], t: NDArray[np.float64], uv_abs: NDArray[np.float64] | None, rp: ReliabilityParams,
+    chain_sigma: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> Scores:
     """All per-frame scores for the current trusted set and fused solution.
 
@@ -130,13 +134,17 @@ def measure(
     uv_abs : ndarray, shape (N, 8, 2) or None
         Box corners projected with the absolute poses; None disables the box criterion.
     rp : ReliabilityParams
+    chain_sigma : (ndarray, ndarray), optional
+        ``(sigma_deg, sigma_mm)`` of every neighbour's chain prediction, shape (N, 2 * chain_window)
+        (:func:`chain_sigmas`).
 
     Returns
     -------
     scores : Scores
     """
     n = len(t)
-    ch = chain_disagreement(T_o2c_abs, T_o2c_rel, comp, trusted, rp.chain_window)
+    sd, sm = chain_sigma if chain_sigma is not None else (None, None)
+    ch = chain_disagreement(T_o2c_abs, T_o2c_rel, comp, trusted, rp.chain_window, sd, sm)
     low = ch["support"] < rp.chain_min_support
     ch["trans_mm"][low] = np.nan
     ch["rot_deg"][low] = np.nan
@@ -147,7 +155,38 @@ def measure(
     r = absolute_residuals(T_o2c_abs, T_o2c_fused, node_info)
     for k in r:
         r[k][~has_prior] = np.nan
-    return Scores(ch["trans_mm"], ch["rot_deg"], ch["support"], bx["px"], bx["support"], r["trans_mm"], r["rot_deg"], r["whitened"])
+    return Scores(ch["trans_mm"], ch["rot_deg"], ch["support"], bx["px"], bx["support"], r["trans_mm"], r["rot_deg"], r["whitened"],
+                  ch["sigma_mm"], ch["sigma_deg"])
+
+
+def chain_sigmas(
+    frames: NDArray[np.int64], T_o2c_rel: NDArray[np.float64], comp: NDArray[np.int64], ei: NDArray[np.int64],
+    ej: NDArray[np.int64], info: NDArray[np.float64], rp: ReliabilityParams,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Chain-prediction deviations (deg, mm) per frame and neighbour, or None when ``chain_sigma_z`` is 0.
+
+    See :func:`dynopets.fusion.precision.chain_precision`; shapes (N, 2 * chain_window).
+    """
+    if rp.chain_sigma_z <= 0 or len(ei) == 0:
+        return None
+    pa, pb = np.searchsorted(frames, ei), np.searchsorted(frames, ej)
+    return chain_precision(inv_T(T_o2c_rel), pa, pb, info, comp >= 0, rp.chain_window)
+
+
+def chain_thresholds(s: Scores, thr: Thresholds, rp: ReliabilityParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-frame chain thresholds ``sqrt(thr^2 + (chain_sigma_z * sigma_i)^2)`` (mm, deg), shape (N,).
+
+    ``thr`` (the session's robust threshold) covers the typical absolute and chain noise; a frame whose
+    predictors reach it through an imprecise chain (standard deviation ``sigma_i``, the median over its
+    predictors) needs a correspondingly larger disagreement before it is blamed.
+    """
+    out = []
+    for base, sig in ((thr.chain_mm, s.chain_sigma_mm), (thr.chain_deg, s.chain_sigma_deg)):
+        b = np.full(len(s.chain_mm), base)
+        if sig is not None and rp.chain_sigma_z > 0:
+            b = np.sqrt(b**2 + (rp.chain_sigma_z * np.nan_to_num(sig, nan=0.0)) ** 2)
+        out.append(b)
+    return out[0], out[1]
 
 
 def update_thresholds(thr: Thresholds, s: Scores, trusted: NDArray[np.bool_], rnd: int, rp: ReliabilityParams) -> Thresholds:
@@ -163,10 +202,11 @@ def update_thresholds(thr: Thresholds, s: Scores, trusted: NDArray[np.bool_], rn
     return thr
 
 
-def _ratio(x: NDArray[np.float64], thr: float) -> NDArray[np.float64]:
-    if not np.isfinite(thr) or thr <= 0:
-        return np.zeros_like(x)
-    return np.nan_to_num(x / thr, nan=0.0)
+def _ratio(x: NDArray[np.float64], thr) -> NDArray[np.float64]:
+    thr = np.broadcast_to(np.asarray(thr, dtype=np.float64), x.shape)
+    good = np.isfinite(thr) & (thr > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(good, np.nan_to_num(x / np.where(good, thr, 1.0), nan=0.0), 0.0)
 
 
 def decide(
@@ -197,15 +237,18 @@ def decide(
     n = len(candidates)
     severity = np.zeros(n)
     reasons: list[list[dict]] = [[] for _ in range(n)]
+    cm, cd = chain_thresholds(s, thr, rp)
+    per_frame = {"chain_mm": cm, "chain_deg": cd}
     for name, parts in crit.items():
-        ratios = np.stack([_ratio(getattr(s, a), getattr(thr, a)) for a, _ in parts])
+        ths = {a: per_frame.get(a, np.full(n, getattr(thr, a))) for a, _ in parts}
+        ratios = np.stack([_ratio(getattr(s, a), ths[a]) for a, _ in parts])
         worst = ratios.max(axis=0)
         fire = candidates & (worst > 1.0)
         for i in np.flatnonzero(fire):
             d = {"criterion": name}
             for (a, unit), rr in zip(parts, ratios[:, i]):
                 d[f"value_{unit}"] = round(float(getattr(s, a)[i]), 4)
-                d[f"threshold_{unit}"] = round(float(getattr(thr, a)), 4)
+                d[f"threshold_{unit}"] = round(float(ths[a][i]), 4)
             reasons[i].append(d)
         severity = np.where(fire, np.maximum(severity, worst), severity)
     return severity, reasons

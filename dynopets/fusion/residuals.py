@@ -60,7 +60,8 @@ def _windows(n: int, w: int) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
 
 def chain_disagreement(
     T_o2c_abs: NDArray[np.float64], T_o2c_rel: NDArray[np.float64], comp: NDArray[np.int64],
-    trusted: NDArray[np.bool_], window: int,
+    trusted: NDArray[np.bool_], window: int, sigma_deg: NDArray[np.float64] | None = None,
+    sigma_mm: NDArray[np.float64] | None = None,
 ) -> dict[str, NDArray[np.float64]]:
     """Disagreement of each absolute pose with its neighbours through the relative chain.
 
@@ -83,17 +84,24 @@ def chain_disagreement(
     trusted : ndarray of bool, shape (N,)
         Frames whose absolute poses may serve as predictors.
     window : int
+    sigma_deg, sigma_mm : ndarray, shape (N, 2 * window), optional
+        Standard deviation of each neighbour's chain prediction
+        (:func:`dynopets.fusion.precision.chain_precision`); neighbours with an
+        infinite one are not used.
 
     Returns
     -------
     res : dict
         ``trans_mm`` (N,), ``rot_deg`` (N,) (NaN where there is no predictor),
-        ``support`` (N,): number of predictors used.
+        ``support`` (N,): number of predictors used; ``sigma_mm``, ``sigma_deg`` (N,):
+        median chain deviation of the predictors used (NaN without ``sigma_*``).
     """
     n = len(T_o2c_abs)
     D = inv_T(T_o2c_abs) @ T_o2c_rel
     idx, ok = _windows(n, window)
     ok &= trusted[idx] & (comp[idx] == comp[:, None]) & (comp[:, None] >= 0)
+    if sigma_deg is not None and sigma_mm is not None:
+        ok &= np.isfinite(sigma_deg) & np.isfinite(sigma_mm)
     rel = inv_T(D)[:, None] @ D[idx]  # (N, 2w, 4, 4)
     w = so3_log(rel[..., :3, :3].reshape(-1, 3, 3)).reshape(n, -1, 3)
     t = rel[..., :3, 3]
@@ -104,10 +112,14 @@ def chain_disagreement(
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows give NaN
         wm = np.nanmedian(w, axis=1)
         tm = np.nanmedian(t, axis=1)
+        sd = np.full(n, np.nan) if sigma_deg is None else np.nanmedian(np.where(ok, sigma_deg, np.nan), axis=1)
+        sm = np.full(n, np.nan) if sigma_mm is None else np.nanmedian(np.where(ok, sigma_mm, np.nan), axis=1)
     return {
         "trans_mm": np.linalg.norm(tm, axis=1) * 1e3,
         "rot_deg": np.degrees(np.linalg.norm(wm, axis=1)),
         "support": support.astype(np.float64),
+        "sigma_mm": sm,
+        "sigma_deg": sd,
     }
 
 
