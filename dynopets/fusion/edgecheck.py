@@ -60,15 +60,18 @@ def edge_disagreement(
 
 def _splitting(
     n: int, pa: NDArray[np.int64], pb: NDArray[np.int64], reject: NDArray[np.bool_], suspect: NDArray[np.bool_], min_edges: int,
+    max_frames: int,
 ) -> NDArray[np.bool_]:
     """Rejected edges that cut off a coherent segment of the relative graph (to be kept).
 
     If removing the rejected edges disconnects a part of the graph, and that part (the smaller side, in
-    frames) holds at least ``min_edges`` internal edges that agree with its absolute poses, the part is a
-    coherent segment whose absolute poses are offset from their surroundings as a whole: the signature of
-    a stretch of wrong absolute poses (a burst with a smooth error profile passes the box test), not of
-    wrong edges. Its crossing edges are restored so that the chain criterion can see the segment. A small,
-    sparsely linked piece (fewer corroborating edges) cannot be told apart that way; its rejections stand.
+    frames) holds at least ``min_edges`` internal edges that agree with its absolute poses and at most
+    ``max_frames`` frames, the part is a coherent segment whose absolute poses may be offset from their
+    surroundings as a whole: the signature of a stretch of wrong absolute poses (a burst with a smooth
+    error profile passes the box test), not of wrong edges. Its crossing edges are restored so that the
+    chain criterion can see the segment. A sparsely linked piece (fewer corroborating edges) cannot be told
+    apart that way, and a part longer than the chain criterion's reach (``max_frames`` = 2 x chain_window)
+    would not be seen by it anyway: their rejections stand.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -82,7 +85,7 @@ def _splitting(
         corroborated = np.bincount(lab[pa[inner]], minlength=len(size))
         cross = np.flatnonzero(reject & ~keep_back & (lab[pa] != lab[pb]))
         small = np.where(size[lab[pa[cross]]] <= size[lab[pb[cross]]], lab[pa[cross]], lab[pb[cross]])
-        back = cross[corroborated[small] >= min_edges]
+        back = cross[(corroborated[small] >= min_edges) & (size[small] <= max_frames)]
         if len(back) == 0:
             return keep_back
         keep_back[back] = True
@@ -124,5 +127,5 @@ def screen_edges(
     n_sus = np.bincount(np.r_[pa[suspect], pb[suspect]], minlength=len(T_o2c_abs))
     blamed = (n_sus >= rp.edge_frame_min_suspect) & (2 * n_sus > n_all)  # the frame disagrees with most of its edges
     reject = suspect & vouched[pa] & vouched[pb] & ~blamed[pa] & ~blamed[pb]
-    reject &= ~_splitting(len(T_o2c_abs), pa, pb, reject, suspect, rp.edge_segment_min_edges)
+    reject &= ~_splitting(len(T_o2c_abs), pa, pb, reject, suspect, rp.edge_segment_min_edges, 2 * rp.chain_window)
     return reject, {"mm": mm, "deg": deg, "threshold_mm": thr_mm, "threshold_deg": thr_deg, "suspect": suspect}
