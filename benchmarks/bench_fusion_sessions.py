@@ -12,7 +12,8 @@ Per session it prints the ratios fused / refined of ATE max, ATE mean (mm and de
 fused / raw ATE mean, and the recall / false-positive rate of the down-weighting against the simulator's
 injected bad absolute frames (``ground_truth/gt.yaml`` ``events``: ``fp_outlier`` + ``fp_burst`` are bad;
 frames in no ``fp_*`` event are good; symmetry flips ``fp_flip`` are geometrically equivalent and counted in
-neither), then a summary of which criteria pass.
+neither), the number of frames in no accepted relative edge and the refined error there (the fusion cannot
+change those poses), then a summary of which criteria pass. Errors are plain ATE/RPE (not symmetry-aware).
 
     python benchmarks/bench_fusion_sessions.py                 # simulate + annotate what is missing, then fuse
     python benchmarks/bench_fusion_sessions.py --fuse-only     # only re-fuse the stored inputs (seconds)
@@ -102,9 +103,13 @@ def evaluate(session: Path, inp: Path, fused_dir: Path, res) -> dict:
     flip = np.isin(fid, ev.get("fp_flip", []))
     good = ~bad & ~flip
     dw = res.downweighted
-    f, r, w = acc["fused"], acc["refined"], acc["raw"]
     et_f, er_f = pose_errors(d["sources"]["fused"], gt)
     et_r, er_r = pose_errors(d["sources"]["refined"], gt)
+    from dynopets.relative.edges import RelativeEdges
+
+    ed = RelativeEdges.load(inp / "edges" / "edges.npz")
+    linked = np.isin(fid, np.concatenate([ed.i[ed.accepted], ed.j[ed.accepted]]))
+    f, r, w = acc["fused"], acc["refined"], acc["raw"]
     return {
         "acc": acc, "fid": fid, "dw": dw, "bad": bad, "good": good, "flip": flip, "level": res.level, "reasons": res.reasons,
         "et": (et_r, et_f), "er": (er_r, er_f),
@@ -116,6 +121,8 @@ def evaluate(session: Path, inp: Path, fused_dir: Path, res) -> dict:
         },
         "recall": float(dw[bad].mean()) if bad.any() else float("nan"),
         "fp": float(dw[good].mean()) if good.any() else float("nan"),
+        "unlinked": int((~linked).sum()),
+        "unlinked_max_mm": float(np.nanmax(np.where(~linked, et_r, np.nan))) if (~linked).any() else float("nan"),
         "n_bad": int(bad.sum()), "n_good": int(good.sum()), "n_flip_dw": int(dw[flip].sum()), "n_flip": int(flip.sum()),
     }
 
@@ -175,7 +182,7 @@ def main() -> None:
                 print(f"   {name} frame {ev['fid'][k]:4d}: fused {et_f[k]:6.2f} mm {er_f[k]:5.2f} deg | refined {et_r[k]:6.2f} mm "
                       f"{er_r[k]:5.2f} deg | level {ev['level'][k]:<10} bad={bool(ev['bad'][k])} {ev['reasons'][k]}")
     hdr = (f"{'session':<26} {'fus max mm/deg':>15} {'ref max mm/deg':>15} {'max ratio':>11} {'mean ratio':>11} "
-           f"{'rpe-rot':>7} {'f/raw mean':>11} {'recall':>9} {'fp':>10} {'s':>5}")
+           f"{'rpe-rot':>7} {'f/raw mean':>11} {'recall':>9} {'fp':>10} {'s':>5}  no-edge frames: n, refined max mm")
     print(hdr)
     ok_all = {k: True for k in BOUNDS}
     for name, ev, dt in rows:
@@ -185,7 +192,7 @@ def main() -> None:
         print(f"{name:<26} {acc['fused']['ate_mm']['max']:6.2f}/{acc['fused']['ate_deg']['max']:5.2f}   "
               f"{acc['refined']['ate_mm']['max']:6.2f}/{acc['refined']['ate_deg']['max']:5.2f}   "
               f"{r['max_mm']:.2f}/{r['max_deg']:.2f}   {r['mean_mm']:.2f}/{r['mean_deg']:.2f}   {r['rpe_deg']:5.2f}  "
-              f"{r['raw_mm']:.2f}/{r['raw_deg']:.2f}  {rec:>9} {fp:>10} {dt:5.1f}")
+              f"{r['raw_mm']:.2f}/{r['raw_deg']:.2f}  {rec:>9} {fp:>10} {dt:5.1f}  {ev['unlinked']:3d} {ev['unlinked_max_mm']:6.2f}")
         checks = {
             "ate_max": max(r["max_mm"], r["max_deg"]) <= BOUNDS["ate_max"],
             "ate_mean": max(r["mean_mm"], r["mean_deg"]) <= BOUNDS["ate_mean"],

@@ -137,3 +137,19 @@ def test_imprecise_chain_does_not_blame_correct_poses():
     assert auto(r) <= 1
     assert auto(r0) >= 3
     assert np.nanmedian(r.scores.chain_sigma_deg[105:136]) > 1.0
+
+
+@pytest.mark.parametrize("scale", [1.0, 100.0, 1e-2])
+def test_unit_weight_sigma_recovers_information_scale(scale):
+    """Edges drawn from their own information give s0 ~ 1; information c times too large gives s0 ~ sqrt(c)
+    (the deviations from the information are then sqrt(c) too small, and s0 restores them)."""
+    from dynopets.fusion.fuse import _edges_arrays
+    from dynopets.fusion.reliability import relative_only, unit_weight_sigma
+
+    pr = make_problem(400, seed=7, outlier_rate=0.0, n_bursts=0)
+    ei, ej, Z, L = _edges_arrays(pr.edges)
+    frames = np.arange(400)
+    L = L * scale
+    T_rel, _ = relative_only(frames, pr.abs_poses.T_o2c, ei, ej, Z, L, P)
+    s0 = unit_weight_sigma(inv_T(T_rel), ei, ej, Z, L, 400, 1)
+    assert s0 == pytest.approx(np.sqrt(scale), rel=0.15)

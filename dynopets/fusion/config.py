@@ -74,8 +74,8 @@ class ReliabilityParams(Section):
     chain_floor_mm: float = Field(6.0, ge=0)
     chain_floor_deg: float = Field(2.5, ge=0)
     chain_sigma_z: float = Field(
-        3.0, ge=0, description="chain: a frame's threshold is sqrt(thr^2 + (z * sigma)^2), sigma = the deviation of its "
-        "predictors' chains from the relative edges' information (0 = ignore the chain's precision)",
+        3.0, ge=0, description="chain: a frame's threshold is sqrt(thr^2 + z^2 (sigma^2 - sigma_typ^2)), sigma = the deviation of its "
+        "predictors' chains from the relative edges' information, sigma_typ its session median (0 = ignore the chain's precision)",
     )
     box_window: int = Field(4, ge=1, description="box: frames each side in the local polynomial fit of the box corners")
     box_degree: int = Field(2, ge=0, le=3, description="box: degree of the local fit in time")

@@ -235,7 +235,7 @@ def fuse(
     X = initial_values(frames, X_abs, has_abs, ei, ej, Z)
     if rp.enabled:
         T_rel, comp = relative_only(frames, T_abs, ei, ej, Z, L, params)
-        csig = chain_sigmas(frames, T_rel, comp, ei, ej, L, rp)
+        csig = chain_sigmas(frames, T_rel, comp, ei, ej, Z, L, rp)
         if len(all_edges[0]) == 0:
             notes.append("chain criterion off: no accepted relative edge")
     thr = Thresholds()
@@ -289,7 +289,7 @@ def fuse(
                     keep = keep | back
                     ei, ej, Z, L = (a[keep] for a in all_edges)
                     T_rel, comp = relative_only(frames, T_abs, ei, ej, Z, L, params)
-                    csig = chain_sigmas(frames, T_rel, comp, ei, ej, L, rp)
+                    csig = chain_sigmas(frames, T_rel, comp, ei, ej, Z, L, rp)
                     restored = {(int(all_edges[0][e]), int(all_edges[1][e])) for e in np.flatnonzero(back)}
                     for d in edges_rejected:
                         if tuple(d["edge"]) in restored:

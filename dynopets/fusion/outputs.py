@@ -31,6 +31,7 @@ from dynopets.io.tum import write_tum
 FRAMES_CSV_COLUMNS = [
     "index", "t", "input_flag", "level", "information", "source", "decided_round",
     "residual_mm", "residual_deg", "residual_whitened", "chain_mm", "chain_deg", "chain_support",
+    "chain_sigma_mm", "chain_sigma_deg",
     "box_px", "box_support", "reasons",
 ]
 
@@ -59,6 +60,8 @@ def frames_csv_text(r: FusionResult) -> str:
             r.source[k], str(int(r.decided_round[k])),
             _num(s.residual_mm[k]), _num(s.residual_deg[k]), _num(s.residual_whitened[k]),
             _num(s.chain_mm[k]), _num(s.chain_deg[k]), _num(s.chain_support[k], "{:.0f}"),
+            _num(np.nan if s.chain_sigma_mm is None else s.chain_sigma_mm[k]),
+            _num(np.nan if s.chain_sigma_deg is None else s.chain_sigma_deg[k]),
             _num(s.box_px[k]), _num(s.box_support[k], "{:.0f}"), f'"{why}"',
         ]))
     return "\n".join(lines) + "\n"

@@ -70,6 +70,14 @@ def chain_precision(
         ``residuals._windows``); ``inf`` for rows out of range, without edges, or not linked to frame i by
         edges inside the local system.
     """
+    from threadpoolctl import threadpool_limits
+
+    # the many small dense inverses are fastest single-threaded (BLAS threads contend on a loaded machine)
+    with threadpool_limits(1, user_api="blas"):
+        return _chain_precision(X_rel, pa, pb, info, used, window, block, gauge_eps)
+
+
+def _chain_precision(X_rel, pa, pb, info, used, window, block, gauge_eps):
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
