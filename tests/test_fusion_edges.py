@@ -142,7 +142,8 @@ def test_imprecise_chain_does_not_blame_correct_poses():
 @pytest.mark.parametrize("scale", [1.0, 100.0, 1e-2])
 def test_unit_weight_sigma_recovers_information_scale(scale):
     """Edges drawn from their own information give s0 ~ 1; information c times too large gives s0 ~ sqrt(c)
-    (the deviations from the information are then sqrt(c) too small, and s0 restores them)."""
+    (the deviations from the information are then sqrt(c) too small, and s0 restores them); an
+    under-confident information is not corrected (s0 >= 1)."""
     from dynopets.fusion.fuse import _edges_arrays
     from dynopets.fusion.reliability import relative_only, unit_weight_sigma
 
@@ -152,4 +153,4 @@ def test_unit_weight_sigma_recovers_information_scale(scale):
     L = L * scale
     T_rel, _ = relative_only(frames, pr.abs_poses.T_o2c, ei, ej, Z, L, P)
     s0 = unit_weight_sigma(inv_T(T_rel), ei, ej, Z, L, 400, 1)
-    assert s0 == pytest.approx(np.sqrt(scale), rel=0.15)
+    assert s0 == pytest.approx(max(1.0, np.sqrt(scale)), rel=0.15)

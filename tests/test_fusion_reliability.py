@@ -185,14 +185,16 @@ def test_fused_priors_only_equals_input():
 
 def test_detection_does_not_depend_on_relative_information_scale():
     """The chain score uses the relative-only trajectory, whose shape does not depend on the edges' information
-    scale, and the chain precision is scaled by the relative-only adjustment's standard deviation of unit weight:
-    with the paper's isotropic 1e2 the same frames are found."""
+    scale: with the paper's isotropic 1e2 the same frames are found when the chain's precision is ignored
+    (chain_sigma_z = 0). With the default, 1e2 (0.1 m / 0.1 rad per edge) makes the chain imprecise, which
+    only matters where it is less precise than typical (see test_fusion_edges)."""
     from dynopets.relative.edges import RelativeEdges
 
     pr = make_problem(300, seed=9)
     e = pr.edges
     weak = RelativeEdges(e.i, e.j, e.Z, np.tile(np.eye(6) * 1e2, (len(e.i), 1, 1)), e.n_inliers, e.rmse, list(e.reason))
-    r = fuse(pr.abs_poses, weak, P, K=pr.K, box_corners_o=pr.corners)
+    P0 = P.model_copy(update={"reliability": P.reliability.model_copy(update={"chain_sigma_z": 0.0})})
+    r = fuse(pr.abs_poses, weak, P0, K=pr.K, box_corners_o=pr.corners)
     dw = r.downweighted
     assert dw[pr.bad].mean() >= 0.9 and dw[~pr.injected].mean() <= 0.05
     ta, _ = pose_errors(pr.abs_poses.T_o2c, pr.T_o2c_true)

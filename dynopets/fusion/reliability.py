@@ -166,8 +166,8 @@ def chain_sigmas(
     """Chain-prediction deviations (deg, mm) per frame and neighbour, or None when ``chain_sigma_z`` is 0.
 
     See :func:`dynopets.fusion.precision.chain_precision`; shapes (N, 2 * chain_window). The deviations are
-    scaled by :func:`unit_weight_sigma` of the relative-only adjustment, so that a uniformly wrong scale of
-    the edges' information (e.g. the paper's isotropic 1e2) does not distort them.
+    scaled by :func:`unit_weight_sigma` of the relative-only adjustment (at least 1), which corrects an
+    over-confident information.
     """
     if rp.chain_sigma_z <= 0 or len(ei) == 0:
         return None
@@ -187,7 +187,11 @@ def unit_weight_sigma(X: NDArray[np.float64], pa: NDArray[np.int64], pb: NDArray
     residuals at the solution (GTSAM's between error), 5.348 the median of a chi-square with 6 degrees of
     freedom, and the mean redundancy ``1 - (n_used - n_comp) / E`` (unknowns minus gauges over observations,
     in 6-vectors). About 1 when the information is consistent with the edges' scatter; the median keeps a few
-    wrong edges from inflating it. 1 without redundancy.
+    wrong edges from inflating it. Never below 1: residuals smaller than the information predicts can mean an
+    under-confident information, but also errors shared by neighbouring edges (edges built from the same
+    point tracks; on the simulator sessions s0 is 0.33-0.42 although the edges' errors against the truth
+    match their information), which redundancy cannot reveal. Only an over-confidence is corrected. 1
+    without redundancy.
     """
     from dynopets.geometry.se3 import se3_log
 
@@ -197,7 +201,7 @@ def unit_weight_sigma(X: NDArray[np.float64], pa: NDArray[np.int64], pb: NDArray
         return 1.0
     r = se3_log(inv_T(Z) @ inv_T(X[pa]) @ X[pb])
     w2 = np.einsum("ni,nij,nj->n", r, info, r)
-    return float(np.sqrt(max(float(np.median(w2)), 0.0) / (5.348 * red)))
+    return float(max(1.0, np.sqrt(max(float(np.median(w2)), 0.0) / (5.348 * red))))
 
 
 def chain_thresholds(s: Scores, thr: Thresholds, rp: ReliabilityParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
