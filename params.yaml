@@ -372,7 +372,7 @@ fusion:
     reliable_information: 100000.0
     unreliable_information: 1000.0
     outlier_information: 100.0
-    flag_level: {accepted: reliable, symmetry_remapped: reliable, rejected_outlier: outlier, no_measurement: outlier}
+    flag_level: {accepted: reliable, symmetry_remapped: reliable, rejected_outlier: unreliable, no_measurement: outlier}  # rejected: refined = smoother's interpolation
     prior_frame: object       # object: about the object origin | camera: GTSAM node tangent of T_c2o
     robust_kernel: none       # none | huber | cauchy (absolute priors)
     robust_k: 3.0

@@ -170,7 +170,7 @@ def test_smoother_flags_set_initial_levels():
     flags[5], flags[6], flags[7] = "rejected_outlier", "no_measurement", "symmetry_remapped"
     ap = AbsolutePoses(pr.abs_poses.frame_index, pr.abs_poses.t, pr.abs_poses.T_o2c, flags, "x")
     r = fuse(ap, pr.edges, P, K=pr.K, box_corners_o=pr.corners)
-    assert r.level[5] == "outlier" and r.information[5] == 100.0 and r.source[5] == "smoother"
+    assert r.level[5] == "unreliable" and r.information[5] == 1000.0 and r.source[5] == "smoother"
     assert r.level[6] == "outlier" and r.level[7] == "reliable" and r.information[7] == 1e5
 
 

@@ -18,7 +18,9 @@ class GraphParams(Section):
         default_factory=lambda: {
             "accepted": "reliable",
             "symmetry_remapped": "reliable",
-            "rejected_outlier": "outlier",
+            # the refined pose of a frame whose measurement the smoother rejected is the smoother's interpolation
+            # (its own sigma ~0.5 deg / 2 mm on simulator sessions), not the rejected measurement
+            "rejected_outlier": "unreliable",
             "no_measurement": "outlier",
         },
         description="initial weight level per smoother flag (none = no prior factor)",
