@@ -150,6 +150,7 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", help="session names to run (default all)")
     ap.add_argument("--params", type=Path, default=None, help="params.yaml for the fusion step (default the project's)")
     ap.add_argument("--worst", type=int, default=0, help="list the N worst fused frames (translation) per session")
+    ap.add_argument("--worst-rot", action="store_true", help="rank the worst frames by rotation error")
     a = ap.parse_args()
     from dynopets.config import load_params
 
@@ -177,7 +178,7 @@ def main() -> None:
         if a.worst:
             et_r, et_f = ev["et"]
             er_r, er_f = ev["er"]
-            order = np.argsort(-np.nan_to_num(et_f))[: a.worst]
+            order = np.argsort(-np.nan_to_num(er_f if a.worst_rot else et_f))[: a.worst]
             for k in order:
                 print(f"   {name} frame {ev['fid'][k]:4d}: fused {et_f[k]:6.2f} mm {er_f[k]:5.2f} deg | refined {et_r[k]:6.2f} mm "
                       f"{er_r[k]:5.2f} deg | level {ev['level'][k]:<10} bad={bool(ev['bad'][k])} {ev['reasons'][k]}")
