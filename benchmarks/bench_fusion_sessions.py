@@ -23,8 +23,6 @@ change those poses), then a summary of which criteria pass. Errors are plain ATE
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import os
 import shutil
 import subprocess

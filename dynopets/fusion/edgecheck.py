@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dynopets.fusion.config import ReliabilityParams
-from dynopets.fusion.residuals import robust_threshold
+from dynopets.fusion.residuals import box_jitter, robust_threshold
 from dynopets.geometry.se3 import inv_T, so3_log
 
 
@@ -129,3 +129,18 @@ def screen_edges(
     reject = suspect & vouched[pa] & vouched[pb] & ~blamed[pa] & ~blamed[pb]
     reject &= ~_splitting(len(T_o2c_abs), pa, pb, reject, suspect, rp.edge_segment_min_edges, 2 * rp.chain_window)
     return reject, {"mm": mm, "deg": deg, "threshold_mm": thr_mm, "threshold_deg": thr_deg, "suspect": suspect}
+
+
+def screen_session(frames, T_abs, testable, level, t, uv, ei, ej, Z, rp) -> tuple[NDArray[np.bool_], list[dict]]:
+    """Relative-edge screening (:mod:`dynopets.fusion.edgecheck`): kept-edge mask and one record per rejection."""
+    trusted = np.array([lv == "reliable" for lv in level]) & testable
+    bx = box_jitter(uv, t, trusted, rp.box_window, rp.box_degree, rp.box_min_support, rp.box_irls_iterations)["px"]
+    box_thr = robust_threshold(bx, trusted, rp.z_threshold, rp.box_floor_px)
+    pa, pb = np.searchsorted(frames, ei), np.searchsorted(frames, ej)
+    reject, inf = screen_edges(T_abs, testable, trusted, bx, box_thr, pa, pb, Z, rp)
+    recs = [{"edge": [int(ei[e]), int(ej[e])], "source": "auto", "criterion": "edge_vs_absolute", "action": "reject",
+             "value_mm": round(float(inf["mm"][e]), 4), "value_deg": round(float(inf["deg"][e]), 4),
+             "threshold_mm": round(float(inf["threshold_mm"]), 4), "threshold_deg": round(float(inf["threshold_deg"]), 4),
+             "box_px": [round(float(bx[pa[e]]), 4), round(float(bx[pb[e]]), 4)], "box_threshold_px": round(float(box_thr), 4)}
+            for e in np.flatnonzero(reject)]
+    return ~reject, recs

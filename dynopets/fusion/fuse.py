@@ -15,9 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dynopets.fusion.config import FusionParams
-from dynopets.fusion.edgecheck import screen_edges
+from dynopets.fusion.edgecheck import screen_session
 from dynopets.fusion.errors import FusionError
-from dynopets.fusion.residuals import box_jitter, robust_threshold
 from dynopets.fusion.graph import (
     build_graph, check_constrained, frame_ranges, initial_values, marginal_covariances, prior_information, solve,
 )
@@ -223,7 +222,7 @@ def fuse(
             if uv is None:
                 notes.append("relative-edge screening off: it needs the box-jitter criterion")
             else:
-                keep, edges_rejected = _screen(frames, T_abs, has_abs & (lam_now() > 0), level, t, uv, ei, ej, Z, rp)
+                keep, edges_rejected = screen_session(frames, T_abs, has_abs & (lam_now() > 0), level, t, uv, ei, ej, Z, rp)
                 if edges_rejected:
                     notes.append(f"{len(edges_rejected)} relative edges rejected: they disagree with the absolute poses at both ends, "
                                  "which pass the box test")
@@ -324,18 +323,3 @@ def fuse(
         frames, t, T_abs, has_abs, inv_T(X), cov, flag, level, lam, source, reasons, decided, scores, thr,
         decisions, rounds, converged, ov_doc, notes, edges_rejected, edges_restored,
     )
-
-
-def _screen(frames, T_abs, testable, level, t, uv, ei, ej, Z, rp) -> tuple[NDArray[np.bool_], list[dict]]:
-    """Relative-edge screening (:mod:`dynopets.fusion.edgecheck`): kept-edge mask and one record per rejection."""
-    trusted = np.array([lv == "reliable" for lv in level]) & testable
-    bx = box_jitter(uv, t, trusted, rp.box_window, rp.box_degree, rp.box_min_support, rp.box_irls_iterations)["px"]
-    box_thr = robust_threshold(bx, trusted, rp.z_threshold, rp.box_floor_px)
-    pa, pb = np.searchsorted(frames, ei), np.searchsorted(frames, ej)
-    reject, inf = screen_edges(T_abs, testable, trusted, bx, box_thr, pa, pb, Z, rp)
-    recs = [{"edge": [int(ei[e]), int(ej[e])], "source": "auto", "criterion": "edge_vs_absolute", "action": "reject",
-             "value_mm": round(float(inf["mm"][e]), 4), "value_deg": round(float(inf["deg"][e]), 4),
-             "threshold_mm": round(float(inf["threshold_mm"]), 4), "threshold_deg": round(float(inf["threshold_deg"]), 4),
-             "box_px": [round(float(bx[pa[e]]), 4), round(float(bx[pb[e]]), 4)], "box_threshold_px": round(float(box_thr), 4)}
-            for e in np.flatnonzero(reject)]
-    return ~reject, recs

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from dynopets.fusion.config import FusionParams, ReliabilityParams
 from dynopets.fusion.graph import build_graph, components, initial_values, prior_information, solve
-from dynopets.fusion.precision import chain_precision
+from dynopets.fusion.precision import chain_sigmas, chain_thresholds, unit_weight_sigma  # noqa: F401  (re-exported)
 from dynopets.fusion.residuals import (
     absolute_residuals,
     box_jitter,
@@ -157,76 +157,6 @@ def measure(
         r[k][~has_prior] = np.nan
     return Scores(ch["trans_mm"], ch["rot_deg"], ch["support"], bx["px"], bx["support"], r["trans_mm"], r["rot_deg"], r["whitened"],
                   ch["sigma_mm"], ch["sigma_deg"])
-
-
-def chain_sigmas(
-    frames: NDArray[np.int64], T_o2c_rel: NDArray[np.float64], comp: NDArray[np.int64], ei: NDArray[np.int64],
-    ej: NDArray[np.int64], Z: NDArray[np.float64], info: NDArray[np.float64], rp: ReliabilityParams,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    """Chain-prediction deviations (deg, mm) per frame and neighbour, or None when ``chain_sigma_z`` is 0.
-
-    See :func:`dynopets.fusion.precision.chain_precision`; shapes (N, 2 * chain_window). The deviations are
-    scaled by :func:`unit_weight_sigma` of the relative-only adjustment (at least 1), which corrects an
-    over-confident information.
-    """
-    if rp.chain_sigma_z <= 0 or len(ei) == 0:
-        return None
-    pa, pb = np.searchsorted(frames, ei), np.searchsorted(frames, ej)
-    X = inv_T(T_o2c_rel)
-    sd, sm = chain_precision(X, pa, pb, info, comp >= 0, rp.chain_window)
-    used = comp >= 0
-    s0 = unit_weight_sigma(X, pa, pb, Z, info, int(used.sum()), int(len(np.unique(comp[used]))))
-    return sd * s0, sm * s0
-
-
-def unit_weight_sigma(X: NDArray[np.float64], pa: NDArray[np.int64], pb: NDArray[np.int64], Z: NDArray[np.float64],
-                      info: NDArray[np.float64], n_used: int, n_comp: int) -> float:
-    """Robust a-posteriori standard deviation of unit weight of the relative-only adjustment.
-
-    ``s0^2 = median(r_e^T L_e r_e) / (5.348 * redundancy)`` with ``r_e = Log(inv(Z) inv(X_a) X_b)`` the edge
-    residuals at the solution (GTSAM's between error), 5.348 the median of a chi-square with 6 degrees of
-    freedom, and the mean redundancy ``1 - (n_used - n_comp) / E`` (unknowns minus gauges over observations,
-    in 6-vectors). About 1 when the information is consistent with the edges' scatter; the median keeps a few
-    wrong edges from inflating it. Never below 1: residuals smaller than the information predicts can mean an
-    under-confident information, but also errors shared by neighbouring edges (edges built from the same
-    point tracks; on the simulator sessions s0 is 0.33-0.42 although the edges' errors against the truth
-    match their information), which redundancy cannot reveal. Only an over-confidence is corrected. 1
-    without redundancy.
-    """
-    from dynopets.geometry.se3 import se3_log
-
-    E = len(pa)
-    red = 1.0 - (n_used - n_comp) / max(E, 1)
-    if E == 0 or red <= 1e-3:
-        return 1.0
-    r = se3_log(inv_T(Z) @ inv_T(X[pa]) @ X[pb])
-    w2 = np.einsum("ni,nij,nj->n", r, info, r)
-    return float(max(1.0, np.sqrt(max(float(np.median(w2)), 0.0) / (5.348 * red))))
-
-
-def chain_thresholds(s: Scores, thr: Thresholds, rp: ReliabilityParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per-frame chain thresholds ``sqrt(thr^2 + z^2 max(0, sigma_i^2 - sigma_typ^2))`` (mm, deg), shape (N,).
-
-    ``thr`` (the session's robust threshold) covers the typical absolute noise and the typical chain noise,
-    whose deviation is ``sigma_typ`` (the median of the frames' chain deviations). A frame whose predictors
-    reach it through a chain less precise than that (``sigma_i``, the median over its predictors) needs a
-    correspondingly larger disagreement before it is blamed: only the excess variance widens the threshold,
-    so a uniform scale error of the edges' information (e.g. an isotropic 1e2) does not change detection.
-    ``z`` is ``chain_sigma_z``.
-    """
-    import warnings
-
-    out = []
-    for base, sig in ((thr.chain_mm, s.chain_sigma_mm), (thr.chain_deg, s.chain_sigma_deg)):
-        b = np.full(len(s.chain_mm), base)
-        if sig is not None and rp.chain_sigma_z > 0 and np.isfinite(sig).any():
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                typ = float(np.nanmedian(sig))
-            excess = np.maximum(np.nan_to_num(sig, nan=typ) ** 2 - typ**2, 0.0)
-            b = np.sqrt(b**2 + rp.chain_sigma_z**2 * excess)
-        out.append(b)
-    return out[0], out[1]
 
 
 def update_thresholds(thr: Thresholds, s: Scores, trusted: NDArray[np.bool_], rnd: int, rp: ReliabilityParams) -> Thresholds:
