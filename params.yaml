@@ -376,6 +376,7 @@ fusion:
     unreliable_information: 1000.0
     outlier_information: 100.0
     flag_level: {accepted: reliable, symmetry_remapped: reliable, rejected_outlier: unreliable, no_measurement: outlier}  # rejected: refined = smoother's interpolation
+    rejected_smoother_information: true  # rejected frames: information from the smoother's own covariance (clipped)
     prior_frame: object       # object: about the object origin | camera: GTSAM node tangent of T_c2o
     robust_kernel: none       # none | huber | cauchy (absolute priors)
     robust_k: 3.0

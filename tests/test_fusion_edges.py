@@ -154,3 +154,28 @@ def test_unit_weight_sigma_recovers_information_scale(scale):
     T_rel, _ = relative_only(frames, pr.abs_poses.T_o2c, ei, ej, Z, L, P)
     s0 = unit_weight_sigma(inv_T(T_rel), ei, ej, Z, L, 400, 1)
     assert s0 == pytest.approx(max(1.0, np.sqrt(scale)), rel=0.15)
+
+
+def test_smoother_rejected_frames_take_the_smoothers_information(tmp_path):
+    """A rejected frame's prior is the smoother's interpolation: its information is min(1/var_rot, 1/var_trans)
+    of the smoother's covariance (largest eigenvalues), clipped to [unreliable, reliable]; read from refined.npz."""
+    from dynopets.fusion.inputs import read_absolute
+
+    pr = make_problem(60, seed=8, outlier_rate=0.0, n_bursts=0)
+    flags = list(pr.abs_poses.flags)
+    flags[10] = flags[20] = flags[30] = "rejected_outlier"
+    cov = np.tile(np.diag([1e-6] * 3 + [1e-8] * 3), (60, 1, 1))
+    cov[10] = np.diag([np.radians(0.5) ** 2, 1e-6, 1e-6, 4e-6, 1e-6, 1e-6])  # 0.5 deg dominates: 1/var = 13131
+    cov[20] = np.diag([1.0] * 3 + [1.0] * 3)  # far too uncertain: clipped up to unreliable (1e3)
+    f = tmp_path / "refined.npz"
+    np.savez(f, T_o2c=pr.abs_poses.T_o2c, frame_index=pr.abs_poses.frame_index, t=pr.abs_poses.t,
+             flags=np.array(flags), cov_pose_gtsam=cov)
+    ap = read_absolute(f)
+    assert ap.cov is not None and ap.cov.shape == (60, 6, 6)
+    r = fuse(ap, pr.edges, P, K=pr.K, box_corners_o=pr.corners)
+    assert r.level[10] == "unreliable" and r.information[10] == pytest.approx(1.0 / np.radians(0.5) ** 2)
+    assert r.information[20] == pytest.approx(P.graph.unreliable_information)
+    assert r.information[30] == pytest.approx(P.graph.reliable_information)  # 1e6 clipped down to reliable
+    off = P.model_copy(update={"graph": P.graph.model_copy(update={"rejected_smoother_information": False})})
+    r0 = fuse(ap, pr.edges, off, K=pr.K, box_corners_o=pr.corners)
+    assert r0.information[10] == pytest.approx(P.graph.unreliable_information)

@@ -34,6 +34,11 @@ class GraphParams(Section):
             raise ValueError(f"flag_level needs exactly the keys {sorted(want)}, got {sorted(v)}")
         return v
 
+    rejected_smoother_information: bool = Field(
+        True, description="frames the smoother rejected (refined pose = its interpolation) get the isotropic information "
+        "min(1/sigma_rot^2, 1/sigma_trans^2) of the smoother's own covariance there (largest eigenvalues), clipped to "
+        "[unreliable_information, reliable_information], when the absolute input carries it (refined.npz cov_pose_gtsam)",
+    )
     prior_frame: Literal["object", "camera"] = Field(
         "object",
         description="frame of the isotropic prior information: 'object' = rotation about the object origin and "

@@ -178,6 +178,13 @@ def fuse(
     source = ["smoother" if lv != "reliable" else "" for lv in level]
     reasons = [f"smoother flag {f}" if lv != "reliable" else "" for f, lv in zip(flag, level)]
     custom_info = np.full(n, np.nan)
+    if gp.rejected_smoother_information and abs_poses.cov is not None:
+        for k, q in zip(np.flatnonzero(has_abs), pa):
+            if flag[k] == "rejected_outlier" and level[k] == "unreliable":
+                C = abs_poses.cov[q]
+                var = max(np.linalg.eigvalsh(C[:3, :3])[-1], np.linalg.eigvalsh(C[3:, 3:])[-1], 1e-300)
+                custom_info[k] = float(np.clip(1.0 / var, gp.unreliable_information, gp.reliable_information))
+                reasons[k] += f" (information {custom_info[k]:.3g} from the smoother's covariance)"
     decisions: list[dict] = [
         {"frame": int(frames[k]), "source": "smoother", "flag": flag[k], "level": level[k]} for k in range(n) if source[k]
     ]
@@ -275,6 +282,7 @@ def fuse(
             changed = [k for k in range(n) if new[k] and RANK[new[k]] > RANK[level[k]]]
             for k in changed:
                 level[k], source[k], decided[k] = str(new[k]), "auto", rnd
+                custom_info[k] = np.nan  # an automatic decision sets the level's own information
                 reasons[k] = reason_text(why[k])
                 decisions.append({"frame": int(frames[k]), "source": "auto", "round": rnd, "level": level[k],
                                   "severity": round(float(sev[k]), 4), "reasons": why[k]})

@@ -66,6 +66,9 @@ class AbsolutePoses:
         One of :data:`FLAGS` per frame.
     source : str
         File(s) read, for the report.
+    cov : ndarray, shape (N, 6, 6), optional
+        The smoother's per-frame covariance, ``[omega, v]`` of the object-frame right perturbation
+        (``refined.npz`` ``cov_pose_gtsam``), rad^2 and m^2.
     """
 
     frame_index: NDArray[np.int64]
@@ -73,6 +76,7 @@ class AbsolutePoses:
     T_o2c: NDArray[np.float64]
     flags: list[str]
     source: str = ""
+    cov: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.frame_index)
@@ -86,6 +90,11 @@ class AbsolutePoses:
         except GeometryError as e:
             raise FusionError(str(e)) from None
         self.flags = [normalise_flag(f, f"{self.source}: frame {int(i)}") for f, i in zip(self.flags, self.frame_index)]
+        if self.cov is not None:
+            c = np.asarray(self.cov, dtype=np.float64)
+            if c.shape != (n, 6, 6) or not np.isfinite(c).all():
+                raise FusionError(f"{self.source}: cov_pose_gtsam must be finite with shape ({n}, 6, 6), got {c.shape}")
+            self.cov = c
 
 
 def _read_flags(path: Path) -> tuple[NDArray[np.int64], NDArray[np.float64] | None, list[str]]:
@@ -177,6 +186,7 @@ def read_absolute(
         raise FusionError(f"{p}: absolute pose file not found")
     idx = None
     flags: list[str] | None = None
+    cov = None
     if p.suffix.lower() == ".npz":
         z = np.load(p)
         if "T_o2c" not in z.files:
@@ -187,6 +197,8 @@ def read_absolute(
         t = np.asarray(z[tk], dtype=np.float64) if tk else None
         if "flags" in z.files:
             flags = [str(f) for f in z["flags"]]
+        if "cov_pose_gtsam" in z.files:
+            cov = np.asarray(z["cov_pose_gtsam"], dtype=np.float64)
     else:
         try:
             t, T = read_tum(p)
@@ -219,7 +231,9 @@ def read_absolute(
         t = idx.astype(np.float64) if frames is None else np.interp(idx, frames[0], frames[1])
     if flags is None:
         flags = ["accepted"] * n
-    return AbsolutePoses(np.asarray(idx, np.int64), np.asarray(t, np.float64), T, flags, source)
+    if cov is not None and flags_path is not None and "frame_index" not in np.load(p).files:
+        cov = None  # rows may have been re-ordered by the flags file
+    return AbsolutePoses(np.asarray(idx, np.int64), np.asarray(t, np.float64), T, flags, source, cov)
 
 
 def box_from_model(path: str | os.PathLike, scale: float = 1.0) -> NDArray[np.float64]:
