@@ -18,7 +18,9 @@ class GraphParams(Section):
         default_factory=lambda: {
             "accepted": "reliable",
             "symmetry_remapped": "reliable",
-            "rejected_outlier": "outlier",
+            # the refined pose of a frame whose measurement the smoother rejected is the smoother's interpolation
+            # (its own sigma ~0.5 deg / 2 mm on simulator sessions), not the rejected measurement
+            "rejected_outlier": "unreliable",
             "no_measurement": "outlier",
         },
         description="initial weight level per smoother flag (none = no prior factor)",
@@ -32,6 +34,11 @@ class GraphParams(Section):
             raise ValueError(f"flag_level needs exactly the keys {sorted(want)}, got {sorted(v)}")
         return v
 
+    rejected_smoother_information: bool = Field(
+        True, description="frames the smoother rejected (refined pose = its interpolation) get the isotropic information "
+        "min(1/sigma_rot^2, 1/sigma_trans^2) of the smoother's own covariance there (largest eigenvalues), clipped to "
+        "[unreliable_information, reliable_information], when the absolute input carries it (refined.npz cov_pose_gtsam)",
+    )
     prior_frame: Literal["object", "camera"] = Field(
         "object",
         description="frame of the isotropic prior information: 'object' = rotation about the object origin and "
@@ -73,11 +80,26 @@ class ReliabilityParams(Section):
     chain_min_support: int = Field(4, ge=1, description="chain: fewer trusted predictors leave the frame undecided")
     chain_floor_mm: float = Field(6.0, ge=0)
     chain_floor_deg: float = Field(2.5, ge=0)
+    chain_sigma_z: float = Field(
+        3.0, ge=0, description="chain: a frame's threshold is sqrt(thr^2 + z^2 (sigma^2 - sigma_typ^2)), sigma = the deviation of its "
+        "predictors' chains from the relative edges' information, sigma_typ its session median (0 = ignore the chain's precision)",
+    )
     box_window: int = Field(4, ge=1, description="box: frames each side in the local polynomial fit of the box corners")
     box_degree: int = Field(2, ge=0, le=3, description="box: degree of the local fit in time")
     box_min_support: int = Field(5, ge=1)
     box_floor_px: float = Field(4.0, ge=0, description="box: mean corner deviation (px) always tolerated")
     box_irls_iterations: int = Field(3, ge=0, description="box: Tukey reweighting passes of the local fit")
+    edge_check: bool = Field(True, description="reject relative edges that disagree with the absolute poses at both ends when both pass the box test")
+    edge_floor_mm: float = Field(8.0, ge=0, description="edge screening: disagreement (mm) always tolerated")
+    edge_floor_deg: float = Field(3.0, ge=0, description="edge screening: disagreement (deg) always tolerated")
+    edge_frame_min_suspect: int = Field(
+        3, ge=1, description="edge screening: a frame with at least this many suspect edges, being most of its edges, is blamed "
+        "itself and its edges are kept",
+    )
+    edge_segment_min_edges: int = Field(
+        3, ge=1, description="edge screening: rejections that cut off a part of the relative graph are undone when the part has "
+        "at least this many internal edges agreeing with its absolute poses (a coherent segment of wrong absolute poses)",
+    )
     use_residual: bool = Field(True, description="also test the absolute edge's residual against the fused solution (from round 2)")
     residual_floor_mm: float = Field(6.0, ge=0)
     residual_floor_deg: float = Field(2.5, ge=0)
