@@ -147,3 +147,18 @@ def test_lazy_iteration_holds_no_frames(tiny_session):
     s = Session(root)
     # the session object keeps only file names and timestamps
     assert not any(isinstance(v, np.ndarray) and v.ndim >= 2 for v in vars(s).values())
+
+
+def test_flagged_empty_mask_is_a_warning_not_an_error(tiny_session):
+    """An empty mask that masks/flags.json flags 'empty' (object fully hidden) is a warning; unflagged it is an error."""
+    import json
+
+    import cv2
+
+    root, _ = tiny_session
+    cv2.imwrite(str(root / "masks" / "000005.png"), np.zeros((48, 64), np.uint8))
+    _expect(root, "masks/000005.png", "frame 5", "mask is empty")
+    (root / "masks" / "flags.json").write_text(json.dumps({"frames": {"5": {"flags": ["empty"]}}}))
+    rep = check_session(root)
+    assert not any("mask is empty" in e for e in rep.errors)
+    assert any("frame 5" in w and "mask is empty" in w for w in rep.warnings)

@@ -6,6 +6,8 @@ Images are decoded one at a time, so memory does not grow with session length.
 
 from __future__ import annotations
 
+import json
+
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -111,6 +113,7 @@ def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: b
     want_rgb = (sensor.rgb.height, sensor.rgb.width)
     want_d = (sensor.depth.height, sensor.depth.width)
     it = range(s.n_frames)
+    flagged = _mask_flags(s)
     bar = None
     if progress:
         from rich.progress import Progress
@@ -147,6 +150,9 @@ def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: b
                     assert m is not None
                     if m.shape != want_rgb:
                         rep.errors.append(f"{s.mask_path(i)}: frame {fid}: mask size {m.shape[::-1]} does not match the RGB size")
+                    elif int(m.sum()) < params.min_mask_pixels and "empty" in flagged.get(fid, ()):
+                        rep.warnings.append(f"{s.mask_path(i)}: frame {fid}: mask is empty (flagged in masks/flags.json; "
+                                            "downstream stages treat the frame as unreliable)")
                     elif int(m.sum()) < params.min_mask_pixels:
                         rep.errors.append(
                             f"{s.mask_path(i)}: frame {fid}: mask is empty; re-run segmentation for this frame "
@@ -159,6 +165,20 @@ def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: b
     finally:
         if bar is not None:
             bar.stop()
+
+
+def _mask_flags(s: Session) -> dict[int, list[str]]:
+    """Frame index -> flags of ``masks/flags.json`` (written by ``dynopets import-masks`` or the simulator)."""
+    if s.meta.masks is None:
+        return {}
+    path = s.root / s.meta.masks / "flags.json"
+    if not path.exists():
+        return {}
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        return {int(k): list(v.get("flags", [])) for k, v in doc.get("frames", {}).items()}
+    except (ValueError, AttributeError, TypeError):
+        return {}  # a malformed flags file flags nothing; empty masks then stay errors
 
 
 def _check_files(s: Session, rep: CheckReport) -> None:

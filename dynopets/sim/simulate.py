@@ -121,6 +121,7 @@ def _build(root: Path, name: str, p: SimParams, n: int, seed: int, obj_name: str
     if obj is not None:
         events["mask_missing"] = sorted(int(keep[r]) for r, m in mask_mode.items() if m == "missing")
         events["mask_partial"] = sorted(int(keep[r]) for r, m in mask_mode.items() if m == "partial")
+        _flag_invisible(root, res.object_px, keep, mask_mode)
     est_events = write_estimates(root, p, seed, kind, keep, T_o2c, t_rows, obj, res)
     events.update(est_events)
     model = write_models(root, p, seed, obj) if obj is not None else None
@@ -146,3 +147,27 @@ def _build(root: Path, name: str, p: SimParams, n: int, seed: int, obj_name: str
         model_file=None if model is None else model["model_file"], events=events, extra=extra,
     )
     write_ground_truth(root, gt)
+
+
+def _flag_invisible(root: Path, object_px, keep, mask_mode: dict) -> None:
+    """``masks/flags.json`` for frames where the object is not visible at all (out of view, hidden by the
+    hand): their masks are empty, and, as ``dynopets import-masks`` would, they are flagged ``empty``
+    (downstream stages treat them as unreliable). Injected ``mask_missing`` frames stay unflagged defects."""
+    import json
+
+    import cv2
+
+    from dynopets.session.writer import frame_name
+
+    frames = {}
+    for r in range(len(keep)):
+        if mask_mode.get(r, "normal") == "missing" or int(object_px[r]) > 2000:
+            continue  # injected defect, or plainly visible
+        idx = int(keep[r])
+        m = cv2.imread(str(root / "masks" / f"{frame_name(idx)}.png"), cv2.IMREAD_GRAYSCALE)
+        if m is not None and not (m > 127).any():  # a sliver the SAM2-like noise removed, or nothing
+            frames[str(idx)] = {"flags": ["empty"]}
+    if frames:
+        doc = {"source": "dynopets.sim: object not visible in these frames", "frames": frames}
+        atomic_write_text(root / "masks" / "flags.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
+
