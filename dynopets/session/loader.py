@@ -230,7 +230,7 @@ class Session:
         p = self.rgb_path(i)
         img = cv2.imread(str(p), cv2.IMREAD_COLOR)
         if img is None:
-            raise SessionError(f"{p}: frame {i}: RGB image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}")
+            raise SessionError(f"{p}: frame {int(self._index[i])}: RGB image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}")
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
     def depth_raw(self, i: int) -> NDArray[np.uint16]:
@@ -238,9 +238,9 @@ class Session:
         p = self.depth_path(i)
         img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
         if img is None:
-            raise SessionError(f"{p}: frame {i}: depth image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}")
+            raise SessionError(f"{p}: frame {int(self._index[i])}: depth image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}")
         if img.dtype != np.uint16 or img.ndim != 2:
-            raise SessionError(f"{p}: frame {i}: depth must be a single-channel uint16 PNG, got {img.dtype} with shape {img.shape}")
+            raise SessionError(f"{p}: frame {int(self._index[i])}: depth must be a single-channel uint16 PNG, got {img.dtype} with shape {img.shape}")
         return img
 
     def depth(self, i: int) -> NDArray[np.float32]:
@@ -254,7 +254,7 @@ class Session:
             return None
         img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
         if img is None:
-            raise SessionError(f"{p}: frame {i}: mask missing or unreadable; re-import masks with `dynopets import-masks`")
+            raise SessionError(f"{p}: frame {int(self._index[i])}: mask missing or unreadable; re-import masks with `dynopets import-masks`")
         return img > 127
 
     def frame(self, i: int) -> Frame:
