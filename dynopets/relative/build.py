@@ -35,6 +35,11 @@ def session_seed(root_seed: int, session_name: str) -> list[int]:
     return [int(root_seed) & 0xFFFFFFFF, zlib.crc32(session_name.encode("utf-8"))]
 
 
+def _seed_base(seed: list[int] | int) -> list[int]:
+    """Base of every edge's RANSAC seed ``[*base, i, j]``."""
+    return [seed] if isinstance(seed, int) else list(seed)
+
+
 def object_extent_m(session: Session) -> float | None:
     """Diagonal of the raw scan's bounding box (m), or None if the session has no readable scan."""
     path = session.scan_path
@@ -280,8 +285,7 @@ def build_edges_from_obs(
     -------
     result : BuildResult
     """
-    base = [seed] if isinstance(seed, int) else list(seed)
-    results, rows, n_points = edge_loop(obs_fn, frame_ids, times, params, base, progress=progress)
+    results, rows, n_points = edge_loop(obs_fn, frame_ids, times, params, _seed_base(seed), progress=progress)
     return finish_edges(results, rows, n_points, frame_ids, params, require_accepted)
 
 
@@ -331,8 +335,7 @@ def build_edges(
     if depth_fn is None and params.workers > 1 and session.n_frames >= 2 * params.min_rows_per_worker:
         from dynopets.relative.parallel import parallel_edge_loop
 
-        base = [seed] if isinstance(seed, int) else list(seed)
-        results, rows, n_points = parallel_edge_loop(session.root, tracks, params, base, extent, params.workers, progress)
+        results, rows, n_points = parallel_edge_loop(session.root, tracks, params, _seed_base(seed), extent, params.workers)
         return finish_edges(results, rows, n_points, session.frame_ids, params, require_accepted)
     obs_fn = session_obs_fn(session, tracks, params, extent, depth_fn)
     return build_edges_from_obs(obs_fn, session.frame_ids, session.timestamps, params, seed, progress, require_accepted)

@@ -43,7 +43,6 @@ def parallel_edge_loop(
     base: list[int],
     extent: float | None,
     workers: int,
-    progress: bool = False,
 ) -> tuple[list[EdgeResult], list[tuple[int, int]], NDArray[np.int64]]:
     """:func:`~dynopets.relative.build.edge_loop` over all rows of the session at ``root``, in ``workers`` processes.
 

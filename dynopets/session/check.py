@@ -6,8 +6,6 @@ Images are decoded one at a time, so memory does not grow with session length.
 
 from __future__ import annotations
 
-import json
-
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -168,16 +166,12 @@ def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: b
 
 
 def _mask_flags(s: Session) -> dict[int, list[str]]:
-    """Frame index -> flags of ``masks/flags.json`` (written by ``dynopets import-masks`` or the simulator)."""
-    if s.meta.masks is None:
-        return {}
-    path = s.root / s.meta.masks / "flags.json"
-    if not path.exists():
-        return {}
+    """Frame index -> flags of ``masks/flags.json`` (``dynopets import-masks`` or the simulator); {} if unreadable."""
+    from dynopets.masks.flags import read_mask_flags
+
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        return {int(k): list(v.get("flags", [])) for k, v in doc.get("frames", {}).items()}
-    except (ValueError, AttributeError, TypeError):
+        return read_mask_flags(s)
+    except (ValueError, AttributeError, TypeError, KeyError):
         return {}  # a malformed flags file flags nothing; empty masks then stay errors
 
 

@@ -157,6 +157,7 @@ def _flag_invisible(root: Path, object_px, keep, mask_mode: dict) -> None:
 
     import cv2
 
+    from dynopets.masks.flags import FLAGS_FILE
     from dynopets.session.writer import frame_name
 
     frames = {}
@@ -169,5 +170,5 @@ def _flag_invisible(root: Path, object_px, keep, mask_mode: dict) -> None:
             frames[str(idx)] = {"flags": ["empty"]}
     if frames:
         doc = {"source": "dynopets.sim: object not visible in these frames", "frames": frames}
-        atomic_write_text(root / "masks" / "flags.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")
+        atomic_write_text(root / "masks" / FLAGS_FILE, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 

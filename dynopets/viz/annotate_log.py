@@ -142,33 +142,3 @@ def _log_frame(rec, s: Session, i: int, sources: dict, series: dict, flags: list
             rec.log("camera/rgb/mask", rr.SegmentationImage(mask.astype(np.uint8)))
         # raw uint16 depth with its scale: half the bytes of float metres
         rec.log("depth", rr.DepthImage(s.depth_raw(i), meter=1.0 / s.meta.sensor.depth_scale_m))
-
-
-def log_annotation(
-    session: str | os.PathLike,
-    out: str | os.PathLike,
-    sources: dict[str, NDArray[np.float64]],
-    box_size: NDArray[np.float64],
-    flags: list[str],
-    series: dict[str, NDArray[np.float64]],
-    every_nth: int = 1,
-    jpeg_quality: int = 85,
-    progress: bool = False,
-) -> Path:
-    """Write only the rerun recording (:func:`write_diagnostics` with ``mp4=None``); returns ``out``."""
-    write_diagnostics(session, out, None, sources, box_size, flags, series, every_nth, jpeg_quality, progress=progress)
-    return Path(out)
-
-
-def write_overlay_video(
-    session: str | os.PathLike,
-    out: str | os.PathLike,
-    sources: dict[str, NDArray[np.float64]],
-    box_size: NDArray[np.float64],
-    flags: list[str],
-    video_preset: str = "veryfast",
-    progress: bool = False,
-) -> Path:
-    """Write only the MP4 overlay (:func:`write_diagnostics` with ``rrd=None``); returns ``out``."""
-    write_diagnostics(session, None, out, sources, box_size, flags, video_preset=video_preset, progress=progress)
-    return Path(out)
