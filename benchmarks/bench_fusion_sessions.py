@@ -13,7 +13,9 @@ fused / raw ATE mean, and the recall / false-positive rate of the down-weighting
 injected bad absolute frames (``ground_truth/gt.yaml`` ``events``: ``fp_outlier`` + ``fp_burst`` are bad;
 frames in no ``fp_*`` event are good; symmetry flips ``fp_flip`` are geometrically equivalent and counted in
 neither), the number of frames in no accepted relative edge and the refined error there (the fusion cannot
-change those poses), then a summary of which criteria pass. Errors are plain ATE/RPE (not symmetry-aware).
+change those poses), then a summary of which criteria pass. Errors are ATE/RPE after mapping each estimate to
+its symmetry-equivalent pose nearest the truth (``dynopets.metrics.session_eval.nearest_to_truth``; a no-op
+for asymmetric objects).
 
     python benchmarks/bench_fusion_sessions.py                 # simulate + annotate what is missing, then fuse
     python benchmarks/bench_fusion_sessions.py --fuse-only     # only re-fuse the stored inputs (seconds)
@@ -94,15 +96,19 @@ def evaluate(session: Path, inp: Path, fused_dir: Path, res) -> dict:
     d = load_sources(session, inp / "absolute", inp / "smooth", inp / "edges", fused_dir)
     gt = ground_truth_in_model_frame(session, d["frame_index"], None)
     src = {k: d["sources"][k] for k in ("raw", "refined", "fused")}
-    acc = evaluate_sources(src, gt)
+    from dynopets.absolute.symmetry import SymmetryGroup
+    from dynopets.metrics.session_eval import nearest_to_truth
+
+    sym = SymmetryGroup.from_models_info(inp / "cad" / "model" / "models_info.json")
+    acc = evaluate_sources(src, gt, sym)
     ev = load_ground_truth(session).events
     fid = res.frame_index
     bad = np.isin(fid, ev.get("fp_outlier", []) + ev.get("fp_burst", []))
     flip = np.isin(fid, ev.get("fp_flip", []))
     good = ~bad & ~flip
     dw = res.downweighted
-    et_f, er_f = pose_errors(d["sources"]["fused"], gt)
-    et_r, er_r = pose_errors(d["sources"]["refined"], gt)
+    et_f, er_f = pose_errors(nearest_to_truth(d["sources"]["fused"], gt, sym), gt)
+    et_r, er_r = pose_errors(nearest_to_truth(d["sources"]["refined"], gt, sym), gt)
     from dynopets.relative.edges import RelativeEdges
 
     ed = RelativeEdges.load(inp / "edges" / "edges.npz")
@@ -132,7 +138,8 @@ def fuse_one(session: Path, inp: Path, params) -> tuple[dict, float]:
         out = Path(tmp) / "fusion"
         t0 = time.perf_counter()
         res, _ = fuse_files(inp / "smooth" / "refined" / "refined.npz", out, params.fusion, edges_path=inp / "edges" / "edges.npz",
-                            session=session, model=inp / "cad" / "model" / "model.obj")
+                            session=session, model=inp / "cad" / "model" / "model.obj",
+                            symmetry=inp / "cad" / "model" / "models_info.json")
         dt = time.perf_counter() - t0
         return evaluate(session, inp, Path(tmp), res), dt
 

@@ -95,7 +95,8 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     raw = run("absolute", raw_f)
     refined = run("smooth", smooth_stage.submit(store=store, raw=raw, model=model, obj_id=obj.id, params=P.absolute))
     edges = run("edges", edges_f)
-    fused = run("fuse", fuse_stage.submit(store=store, session=session, refined=refined, edges=edges, model=model, params=P.fusion))
+    fused = run("fuse", fuse_stage.submit(store=store, session=session, refined=refined, edges=edges, model=model, obj_id=obj.id,
+                                         params=P.fusion))
     diag_f = diagnostics_stage.submit(store=store, session=session, raw=raw, refined=refined, edges=edges, fused=fused,
                                       model=model, flow=P.flow, view=P.view)
     sync = run("sync", sync_f) if sync_f is not None else None

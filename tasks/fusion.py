@@ -8,8 +8,8 @@ from dynopets.fusion.config import FusionParams
 from tasks.cache import stage_task
 
 
-@stage_task("fuse", version="2")
-def fuse_stage(out: Path, session: Path, refined: Path, edges: Path, model: Path, params: FusionParams) -> None:
+@stage_task("fuse", version="3")
+def fuse_stage(out: Path, session: Path, refined: Path, edges: Path, model: Path, obj_id: int, params: FusionParams) -> None:
     """Fuse; writes ``fusion/`` (fused TUM, per-frame weights and flags, covariances, report).
 
     The session's ``overrides.yaml`` (manual down-weighting), if present, is applied
@@ -24,4 +24,6 @@ def fuse_stage(out: Path, session: Path, refined: Path, edges: Path, model: Path
         edges_path=edges / "edges.npz",
         session=session,
         model=model / "model" / "model.obj",
+        symmetry=model / "model" / "models_info.json",
+        obj_id=obj_id,
     )

@@ -179,7 +179,12 @@ def export_artifacts(dest: Path, session: Path, stages: dict[str, Path | None], 
         gt = ground_truth_in_model_frame(session, fid, T_s2o)
         if gt is not None:
             report["accuracy_vs"] = "simulator ground truth"
-            report["accuracy"] = evaluate_sources(d["sources"], gt)
+            from dynopets.absolute.symmetry import SymmetryGroup
+
+            mi = stages["model"] / "model" / "models_info.json"
+            sym = SymmetryGroup.from_models_info(mi) if mi.exists() else None
+            report["accuracy_symmetry_aware"] = bool(sym is not None and not sym.trivial)
+            report["accuracy"] = evaluate_sources(d["sources"], gt, sym)
         report["timing"] = timing  # wall times: the only non-deterministic part of the artifacts
         (tmp / "report.json").write_text(json.dumps(report, indent=2, sort_keys=False) + "\n")
     return dest

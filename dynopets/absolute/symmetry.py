@@ -54,7 +54,7 @@ class SymmetryGroup:
         return self.axis is None and len(self.discrete) == 1
 
     @classmethod
-    def from_models_info(cls, path: str | os.PathLike, obj_id: int) -> "SymmetryGroup":
+    def from_models_info(cls, path: str | os.PathLike, obj_id: int | None = None) -> "SymmetryGroup":
         """Read the symmetries of one object from a BOP ``models_info.json``.
 
         Parameters
@@ -62,7 +62,8 @@ class SymmetryGroup:
         path : path
             ``models_info.json``: ``{"<obj_id>": {"symmetries_discrete": [[16 floats]...],
             "symmetries_continuous": [{"axis": [3], "offset": [3]}]}}``; translations in mm.
-        obj_id : int
+        obj_id : int, optional
+            The object's key; None takes the only entry (an error if there are several).
 
         Returns
         -------
@@ -75,6 +76,10 @@ class SymmetryGroup:
             doc = json.loads(path.read_text(encoding="utf-8"))
         except json.JSONDecodeError as e:
             raise AbsoluteError(f"{path}: line {e.lineno}: invalid JSON ({e.msg})") from None
+        if obj_id is None:
+            if len(doc) != 1:
+                raise AbsoluteError(f"{path}: {len(doc)} objects ({sorted(doc)}); name one (obj_id / --obj-id)")
+            obj_id = int(next(iter(doc)))
         info = doc.get(str(obj_id))
         if info is None:
             raise AbsoluteError(f"{path}: no entry for obj_id {obj_id}; entries: {sorted(doc)}")
@@ -121,6 +126,36 @@ class SymmetryGroup:
         R = so3_exp(phi[:, None] * self.axis)
         return make_T(R, self.offset - R @ self.offset)
 
+    def axis_angle(
+        self, T_z: NDArray[np.float64], T_ref: NDArray[np.float64], D: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """Angle ``phi`` of the continuous symmetry that brings ``T_z @ C(phi) @ D`` nearest ``T_ref`` in rotation.
+
+        Closed form (module docstring). The map is equivariant: the angle for the
+        reference ``T_ref @ C(psi)`` is this angle plus ``psi`` (``D`` = identity).
+
+        Parameters
+        ----------
+        T_z, T_ref : ndarray, shape (N, 4, 4)
+        D : ndarray, shape (4, 4), optional
+            A discrete symmetry (default the identity).
+
+        Returns
+        -------
+        phi : ndarray, shape (N,)
+            Radians in (-pi, pi]; zeros without a continuous symmetry.
+        """
+        T_z = np.asarray(T_z, dtype=np.float64)
+        if self.axis is None:
+            return np.zeros(len(T_z))
+        R_D = np.eye(3) if D is None else np.asarray(D, dtype=np.float64)[:3, :3]
+        M = R_D @ np.swapaxes(np.asarray(T_ref, dtype=np.float64)[:, :3, :3], 1, 2) @ T_z[:, :3, :3]
+        a = self.axis
+        aMa = np.einsum("i,nij,j->n", a, M, a)
+        A = np.trace(M, axis1=1, axis2=2) - aMa
+        B = np.einsum("nij,ji->n", M, skew(a))
+        return np.arctan2(B, A)
+
     def nearest(
         self, T_z: NDArray[np.float64], T_ref: NDArray[np.float64], W: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -153,12 +188,7 @@ class SymmetryGroup:
         for D in self.discrete:
             cand = T_z @ D
             if self.axis is not None:
-                M = D[:3, :3] @ np.swapaxes(T_ref[:, :3, :3], 1, 2) @ T_z[:, :3, :3]
-                a = self.axis
-                aMa = np.einsum("i,nij,j->n", a, M, a)
-                A = np.trace(M, axis1=1, axis2=2) - aMa
-                B = np.einsum("nij,ji->n", M, skew(a))
-                cand = T_z @ self.continuous(np.arctan2(B, A)) @ D
+                cand = T_z @ self.continuous(self.axis_angle(T_z, T_ref, D)) @ D
             e = np.concatenate(
                 [so3_log(np.swapaxes(T_ref[:, :3, :3], 1, 2) @ cand[:, :3, :3]), cand[:, :3, 3] - T_ref[:, :3, 3]], axis=1
             )

@@ -25,6 +25,8 @@ def register(app: typer.Typer) -> None:
         model: Optional[Path] = typer.Option(None, "--model", help="canonical object mesh (frame o, metres): its tight box drives the box-jitter criterion"),
         box_size: Optional[tuple[float, float, float]] = typer.Option(None, "--box-size", help="object box sizes x y z in metres (centred at the origin), instead of --model"),
         mask_flags: bool = typer.Option(True, "--mask-flags/--no-mask-flags", help="down-weight frames flagged in SESSION/masks/flags.json"),
+        symmetry: Optional[Path] = typer.Option(None, "--symmetry", help="BOP models_info.json with the object's symmetries (continuous: align the priors' angle to the edges)"),
+        obj_id: Optional[int] = typer.Option(None, "--obj-id", help="the object's key in --symmetry (default: its only entry)"),
         params: Optional[Path] = PARAMS_OPTION,
     ) -> None:
         """Fuse absolute and relative poses in a pose graph with automatic reliability."""
@@ -32,7 +34,8 @@ def register(app: typer.Typer) -> None:
 
         p = get_params(params)
         res, _ = fuse_files(abs_path, out, p.fusion, edges_path=edges, flags_path=flags, session=session,
-                            overrides_path=overrides, model=model, box_size=box_size, use_mask_flags=mask_flags, progress=True)
+                            overrides_path=overrides, model=model, box_size=box_size, use_mask_flags=mask_flags, progress=True,
+                            symmetry=symmetry, obj_id=obj_id)
         n_dw = int(res.downweighted.sum())
         console.print(
             f"fused {len(res.frame_index)} frames in {len(res.rounds)} round(s), "

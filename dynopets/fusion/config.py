@@ -45,6 +45,11 @@ class GraphParams(Section):
         "translation of the object origin; 'camera' = GTSAM's node tangent of X = T_c2o (a left perturbation of "
         "T_o2c in the camera frame, about the camera origin)",
     )
+    symmetry_align: bool = Field(
+        True, description="objects with a continuous symmetry: rotate each absolute prior about the symmetry axis into "
+        "the relative edges' angle before fusing (the angle is unobservable to the absolute estimator; docs/fusion.md)",
+    )
+    symmetry_huber_deg: float = Field(2.0, gt=0, description="Huber width (deg) of the robust angle synchronisation over the edges")
     robust_kernel: Literal["none", "huber", "cauchy"] = Field("none", description="robust kernel on absolute priors")
     robust_k: float = Field(3.0, gt=0, description="kernel width in whitened units (sigmas)")
     relative_robust_kernel: Literal["none", "huber", "cauchy"] = Field("none", description="robust kernel on relative edges")

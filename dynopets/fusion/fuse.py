@@ -22,10 +22,12 @@ from dynopets.fusion.graph import (
 )
 from dynopets.fusion.inputs import AbsolutePoses
 from dynopets.fusion.overrides import LoadedOverrides, resolve_overrides
+from dynopets.fusion.symmetry import align_to_edges
 from dynopets.fusion.reliability import (
     Scores, Thresholds, chain_sigmas, decide, measure, project_abs, reason_text, relative_only, update_thresholds,
 )
 from dynopets.geometry.se3 import check_poses, GeometryError, inv_T
+from dynopets.absolute.symmetry import SymmetryGroup
 from dynopets.relative.edges import RelativeEdges
 
 LEVELS = ("reliable", "unreliable", "outlier", "none")
@@ -129,7 +131,7 @@ def _edges_arrays(edges: RelativeEdges | None) -> tuple[NDArray, NDArray, NDArra
 def fuse(
     abs_poses: AbsolutePoses, edges: RelativeEdges | None, params: FusionParams, K: NDArray[np.float64] | None = None,
     box_corners_o: NDArray[np.float64] | None = None, overrides: LoadedOverrides | None = None,
-    mask_flags: dict[int, list[str]] | None = None, progress: bool = False,
+    mask_flags: dict[int, list[str]] | None = None, progress: bool = False, sym: SymmetryGroup | None = None,
 ) -> FusionResult:
     """Fuse absolute and relative poses in a pose graph, with automatic reliability.
 
@@ -149,6 +151,10 @@ def fuse(
         Frame index -> names of mask flags (from ``masks/flags.json``).
     progress : bool
         Show a rich progress bar over rounds.
+    sym : SymmetryGroup, optional
+        The object's symmetries; with a continuous one (and ``graph.symmetry_align``) the
+        absolute poses are first rotated about the axis into the relative edges' angle
+        (:func:`dynopets.fusion.symmetry.align_to_edges`); ``T_o2c_abs`` holds the aligned poses.
 
     Returns
     -------
@@ -171,6 +177,15 @@ def fuse(
     T_abs[has_abs] = abs_poses.T_o2c[pa]
     t = np.interp(frames, abs_poses.frame_index, abs_poses.t) if len(abs_poses.t) > 1 else frames.astype(float)
     t[has_abs] = abs_poses.t[pa]
+    notes: list[str] = []
+    sym_phi = np.zeros(n)
+    T_box = T_abs  # the box criterion judges the smoother's poses as they are (their symmetry angle is smooth in time)
+    if sym is not None and sym.axis is not None and gp.symmetry_align and len(ei):
+        T_abs, sym_phi, sym_res = align_to_edges(T_abs, has_abs, np.searchsorted(frames, ei), np.searchsorted(frames, ej), Z, sym,
+                                                 gp.symmetry_huber_deg)
+        notes.append(f"continuous symmetry: absolute poses rotated about the axis into the relative edges' angle "
+                     f"(median |phi| {np.median(np.abs(sym_phi[has_abs])):.1f} deg, max {np.abs(sym_phi).max():.1f}; "
+                     f"edge residual median {np.nanmedian(np.abs(sym_res)):.2f} deg)")
     flag = ["no_measurement"] * n
     for k, p in zip(np.flatnonzero(has_abs), pa):
         flag[k] = abs_poses.flags[p]
@@ -217,10 +232,9 @@ def fuse(
         lam = np.array([info_of[lv] for lv in level])
         return np.where(np.isfinite(custom_info) & (lam > 0), custom_info, lam)
 
-    notes: list[str] = []
     edges_rejected: list[dict] = []
     if rp.enabled:
-        uv = project_abs(T_abs, K, box_corners_o)
+        uv = project_abs(T_box, K, box_corners_o)
         if uv is not None:
             uv[~has_abs] = np.nan
         else:

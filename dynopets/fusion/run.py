@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dynopets.absolute.symmetry import SymmetryGroup
 from dynopets.fusion.config import FusionParams
 from dynopets.fusion.fuse import FusionResult, fuse
 from dynopets.fusion.inputs import box_from_model, read_absolute
@@ -25,7 +26,7 @@ def fuse_files(
     abs_path: PathLike, out: PathLike, params: FusionParams, edges_path: PathLike | None = None,
     flags_path: PathLike | None = None, session: PathLike | None = None, overrides_path: PathLike | None = None,
     model: PathLike | None = None, box_size: tuple[float, float, float] | None = None, use_mask_flags: bool = True,
-    progress: bool = False,
+    progress: bool = False, symmetry: PathLike | None = None, obj_id: int | None = None,
 ) -> tuple[FusionResult, dict[str, Path]]:
     """Fuse from files and write ``fused_T_o2c.tum``, ``fusion_frames.csv``, ``fusion_cov.npz``, ``fusion_report.json``.
 
@@ -50,6 +51,9 @@ def fuse_files(
         Box sizes (m), centred at the origin, instead of ``model``.
     use_mask_flags : bool
     progress : bool
+    symmetry : path, optional
+        BOP ``models_info.json`` with the object's symmetries (``obj_id``: its key; default
+        the only entry). A continuous symmetry aligns the priors to the edges (:func:`fuse`).
 
     Returns
     -------
@@ -84,10 +88,14 @@ def fuse_files(
             raise FusionError(f"box size must be three positive lengths in metres, got {box_size}")
         corners = box_corners(size / 2)
     ov = load_overrides(overrides_path) if overrides_path is not None else None
-    res = fuse(ap, edges, params, K=K, box_corners_o=corners, overrides=ov, mask_flags=mflags, progress=progress)
+    sym = None
+    if symmetry is not None:
+        sym = SymmetryGroup.from_models_info(symmetry, obj_id)
+    res = fuse(ap, edges, params, K=K, box_corners_o=corners, overrides=ov, mask_flags=mflags, progress=progress, sym=sym)
     # file names and contents, not locations: the report is byte-identical wherever the inputs live
     inputs = {"abs": {"path": Path(abs_path).name, "sha256": file_sha256(abs_path)}}
-    for name, f in (("flags", flags_path), ("edges", edges_path), ("model", model), ("overrides", overrides_path)):
+    for name, f in (("flags", flags_path), ("edges", edges_path), ("model", model), ("overrides", overrides_path),
+                    ("symmetry", symmetry)):
         if f is not None:
             inputs[name] = {"path": Path(f).name, "sha256": file_sha256(f)}
     if box_size is not None:

@@ -1,19 +1,24 @@
 """Per-session accuracy of every pose source against simulator ground truth.
 
 This is evaluation code: it is allowed to read ``ground_truth/``. Errors are
-plain ATE/RPE (no alignment: object poses in the camera frame) with the
-statistics of the paper's supplementary tables (mean, median, max; mm, deg).
+plain ATE/RPE (no alignment: object poses in the camera frame; for a symmetric
+object each estimate is first mapped to its symmetry-equivalent pose nearest the
+truth, as BOP does) with the statistics of the paper's supplementary tables (mean, median, max; mm, deg).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dynopets.geometry.se3 import inv_T, rot_angle_deg
+
+if TYPE_CHECKING:
+    from dynopets.absolute.symmetry import SymmetryGroup
 
 
 def _stats(x: NDArray[np.float64]) -> dict[str, float]:
@@ -69,8 +74,31 @@ def rpe_errors(T_est: NDArray[np.float64], T_gt: NDArray[np.float64], delta: int
     return e_t, e_r
 
 
+def nearest_to_truth(T_est: NDArray[np.float64], T_gt: NDArray[np.float64], sym: "SymmetryGroup | None") -> NDArray[np.float64]:
+    """Each estimate's symmetry-equivalent pose nearest the ground truth in rotation (BOP convention).
+
+    Parameters
+    ----------
+    T_est, T_gt : ndarray, shape (N, 4, 4)
+        NaN rows of ``T_est`` stay NaN.
+    sym : SymmetryGroup or None
+        None or a trivial group returns ``T_est`` unchanged.
+
+    Returns
+    -------
+    T_mapped : ndarray, shape (N, 4, 4)
+    """
+    if sym is None or sym.trivial:
+        return T_est
+    out = np.array(T_est, dtype=np.float64)
+    ok = np.isfinite(out).all(axis=(1, 2))
+    if ok.any():
+        out[ok], _ = sym.nearest(out[ok], T_gt[ok], np.diag([1.0, 1.0, 1.0, 1e-6, 1e-6, 1e-6]))
+    return out
+
+
 def evaluate_sources(
-    sources: dict[str, NDArray[np.float64]], T_gt: NDArray[np.float64]
+    sources: dict[str, NDArray[np.float64]], T_gt: NDArray[np.float64], sym: "SymmetryGroup | None" = None
 ) -> dict[str, dict]:
     """ATE/RPE tables for several sources against one ground truth.
 
@@ -79,6 +107,9 @@ def evaluate_sources(
     sources : dict
         Name -> ``T_o2c`` per frame, shape (N, 4, 4) (NaN rows = no pose).
     T_gt : ndarray, shape (N, 4, 4)
+    sym : SymmetryGroup, optional
+        The object's symmetries: each estimate is first mapped to its equivalent nearest
+        the truth (:func:`nearest_to_truth`), so a symmetric object's free angle is no error.
 
     Returns
     -------
@@ -87,6 +118,7 @@ def evaluate_sources(
     """
     out: dict[str, dict] = {}
     for name, T in sources.items():
+        T = nearest_to_truth(T, T_gt, sym)
         et, er = pose_errors(T, T_gt)
         rt, rr = rpe_errors(T, T_gt)
         out[name] = {
