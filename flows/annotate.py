@@ -110,8 +110,14 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
 
 def run_annotate(session: Path, out: Path | None = None, params_file: Path | None = None, calibration: Path | None = None,
                  calibration_session: Path | None = None) -> Path:
-    """:func:`annotate_session` on a task runner of ``flow.task_threads`` threads (the CLI's entry point)."""
+    """:func:`annotate_session` on a task runner of ``flow.task_threads`` threads (the CLI's entry point).
+
+    Joins the local Prefect server start the CLI began early (:mod:`tasks._server`), if any.
+    """
+    from tasks import _server
+
     P = load_params(params_file)
+    _server.wait()
     fl = annotate_session.with_options(task_runner=ThreadPoolTaskRunner(max_workers=P.flow.task_threads))
     return fl(session=session, out=out, params_file=params_file, calibration=calibration, calibration_session=calibration_session)
 

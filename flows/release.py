@@ -61,9 +61,12 @@ def prefect_api(timeout_s: int = 180) -> Iterator[str]:
     import tasks._env  # noqa: F401  (PREFECT_HOME etc.)
     from prefect.server.api.server import SubprocessASGIServer
     from prefect.settings import PREFECT_API_URL, temporary_settings
+    from tasks import _server
 
+    _server.seed_home()
     srv = SubprocessASGIServer()
     srv.start(timeout=timeout_s)
+    _server.save_template()
     os.environ["PREFECT_API_URL"] = srv.api_url
     try:
         with temporary_settings(updates={PREFECT_API_URL: srv.api_url}):

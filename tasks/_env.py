@@ -4,7 +4,8 @@ Prefect runs in its ephemeral local mode (no server needed) unless
 ``PREFECT_API_URL`` is set. Its home (SQLite state) and result storage live
 under the dynopets cache folder (``DYNOPETS_CACHE_DIR``, default
 ``.dynopets-cache`` in the working directory, set from ``params.yaml``
-``flow.cache_dir`` by the CLI).
+``flow.cache_dir`` by the CLI). A fresh home is seeded with an already
+migrated database when this machine has one (:mod:`tasks._server`).
 """
 
 from __future__ import annotations
@@ -30,3 +31,6 @@ def apply() -> None:
     # the ephemeral API server starts in a subprocess; on a loaded 2-core machine 20 s is not enough
     os.environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180")
     os.environ.setdefault("PREFECT_RESULTS_PERSIST_BY_DEFAULT", "true")
+    from tasks import _server
+
+    _server.seed_home()

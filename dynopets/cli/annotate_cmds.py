@@ -48,6 +48,9 @@ def register(app: typer.Typer) -> None:
         """Annotate a capture session: absolute + relative poses fused in a pose graph, with diagnostics."""
         p = get_params(params)
         os.environ.setdefault("DYNOPETS_CACHE_DIR", str(Path(p.flow.cache_dir).resolve()))
+        from tasks import _server
+
+        _server.start_early()  # the local Prefect API boots on the other core while the pipeline imports
         from flows.annotate import run_annotate
 
         dest = run_annotate(session=session, out=out, params_file=params, calibration=calibration, calibration_session=calibration_session)

@@ -1,0 +1,205 @@
+"""Fast start of the local Prefect API server of a ``dynopets annotate`` process.
+
+Without ``PREFECT_API_URL`` a flow run starts Prefect's ephemeral API server: a
+subprocess serving the SQLite database ``$PREFECT_HOME/prefect.db``, started
+when the flow begins, after the client process has imported the whole server
+package to launch it. On a fresh ``PREFECT_HOME`` the server first runs every
+Alembic migration and registers the block types. Those costs were most of the
+fixed start-up of ``dynopets annotate`` (figures in ``docs/flow.md``). This
+module removes them without changing what the flow does or records:
+
+1. **A migrated template database, once per machine.** The first server that
+   migrates a fresh home leaves a consistent copy of it (SQLite backup API,
+   taken as soon as it is healthy, before any flow run exists) at
+   ``$DYNOPETS_PREFECT_TEMPLATE_DIR/prefect-<version>.db`` (default
+   ``$XDG_CACHE_HOME/dynopets``, i.e. ``~/.cache/dynopets``). Every later fresh
+   home is seeded from it (:func:`seed_home`, called by :func:`tasks._env.apply`),
+   so its server finds the schema up to date. The copy is keyed by the installed
+   Prefect version; a damaged or missing one only means Prefect migrates as
+   before. Each cache folder still has its own database.
+2. **Start it first, wait for it last.** :func:`start_early` (the CLI calls it
+   before importing the pipeline) launches the same local server with Prefect's
+   documented command ``prefect server start`` on a free port of 127.0.0.1 and
+   exports its URL as ``PREFECT_API_URL``, the documented way to point Prefect
+   at an API. The server boots on the other core while this process imports the
+   pipeline; :func:`wait` blocks until it answers ``/api/health``, and the flow
+   run reports to it exactly as it would to an ephemeral server. It is stopped
+   at exit (and, on Linux, when this process dies).
+
+Nothing here runs when ``PREFECT_API_URL`` is already set (a ``prefect server
+start`` of your own, Prefect Cloud, or the release flow's shared API) or when
+``PREFECT_API_DATABASE_CONNECTION_URL`` is set.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+import urllib.request
+import uuid
+from contextlib import closing
+from importlib.metadata import version
+from pathlib import Path
+
+_unmigrated: set[Path] = set()  # fresh home databases this process found without a template
+_server: dict = {}  # the early-started server: proc, url, log, db
+
+
+def _home_db() -> Path | None:
+    """The SQLite file of the local server, or None when this module must not touch it."""
+    if os.environ.get("PREFECT_API_URL") or os.environ.get("PREFECT_API_DATABASE_CONNECTION_URL"):
+        return None
+    home = os.environ.get("PREFECT_HOME")
+    return Path(home) / "prefect.db" if home else None
+
+
+def template_path() -> Path:
+    """Where the migrated template database of the installed Prefect version lives."""
+    root = os.environ.get("DYNOPETS_PREFECT_TEMPLATE_DIR")
+    if not root:
+        root = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "dynopets")
+    return Path(root) / f"prefect-{version('prefect')}.db"
+
+
+def _copy_db(src: Path, dst: Path) -> None:
+    """Consistent copy of a (possibly live) SQLite database, published atomically at ``dst``."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        with closing(sqlite3.connect(f"file:{src}?mode=ro", uri=True)) as s, closing(sqlite3.connect(tmp)) as d:
+            s.backup(d)
+        os.replace(tmp, dst)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def seed_home() -> bool:
+    """Seed a fresh ``PREFECT_HOME`` from the template; True if it was seeded."""
+    db = _home_db()
+    if db is None or db.exists():
+        return False
+    tpl = template_path()
+    if tpl.exists():
+        try:
+            _copy_db(tpl, db)
+            return True
+        except (sqlite3.Error, OSError):  # a damaged template: Prefect migrates from scratch
+            pass
+    _unmigrated.add(db)
+    return False
+
+
+def save_template(db: Path | None = None) -> None:
+    """After a server migrated a fresh home (no template yet), keep a copy of it as the template.
+
+    Only a database that was fresh when this process started is copied (it then holds the schema
+    and block types, no flow runs), once per machine and Prefect version.
+    """
+    db = _home_db() if db is None else db
+    if db is None or db not in _unmigrated or not db.exists():
+        return
+    tpl = template_path()
+    if tpl.exists():
+        return
+    try:
+        _copy_db(db, tpl)
+    except (sqlite3.Error, OSError):  # read-only cache folder etc.: only the speed-up is lost
+        pass
+
+
+def _free_port() -> int:
+    with closing(socket.socket(socket.AF_INET, socket.SOCK_STREAM)) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _die_with_parent() -> None:  # pragma: no cover  (runs in the child between fork and exec)
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except Exception:  # noqa: BLE001  (not Linux: the atexit handler still stops it)
+        pass
+
+
+def _launch() -> None:
+    port = _free_port()
+    url = f"http://127.0.0.1:{port}/api"
+    env = dict(os.environ, PREFECT_SERVER_UI_ENABLED="false", PREFECT_SERVER_ANALYTICS_ENABLED="false",
+               # what Prefect's ephemeral server leaves off too: nothing here is scheduled or deployed
+               PREFECT_SERVER_SERVICES_SCHEDULER_ENABLED="false", PREFECT_SERVER_SERVICES_LATE_RUNS_ENABLED="false")
+    log = Path(os.environ["PREFECT_HOME"]) / "server.log"
+    with open(log, "ab") as fh:
+        proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1", "--port", str(port)],
+                                env=env, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
+                                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+    _server.update(proc=proc, url=url, log=log, started=time.monotonic())
+
+
+def _stop() -> None:
+    proc = _server.get("proc")
+    if proc is not None and proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def start_early() -> bool:
+    """Launch the local API server now and export ``PREFECT_API_URL``; call before importing Prefect.
+
+    Returns False (and does nothing) when an API URL is already set, another database is
+    configured, or Prefect is already imported (its settings are then fixed): the flow run then
+    starts Prefect's own ephemeral server as usual.
+    """
+    if _server or "prefect" in sys.modules:
+        return False
+    import tasks  # noqa: F401  (PREFECT_HOME etc.; seeds a fresh home)
+
+    db = _home_db()
+    if db is None:
+        return False
+    _server["db"] = db
+    _launch()
+    atexit.register(_stop)
+    os.environ["PREFECT_API_URL"] = _server["url"]
+    return True
+
+
+def wait() -> None:
+    """Block until the server of :func:`start_early` is healthy (no-op if none was started).
+
+    Raises
+    ------
+    RuntimeError
+        The server exited or did not answer within ``PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS``
+        (default 180 s here), with the tail of its log ``$PREFECT_HOME/server.log``.
+    """
+    if not _server or _server.get("healthy"):
+        return
+    timeout = float(os.environ.get("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180"))
+    proc = _server["proc"]
+    direct = urllib.request.build_opener(urllib.request.ProxyHandler({}))  # 127.0.0.1: never through a proxy
+    while proc.poll() is None:  # (Prefect already read the URL: a server that exited is not relaunched elsewhere)
+        try:
+            with direct.open(f"{_server['url']}/health", timeout=2) as r:
+                if r.status == 200:
+                    _server["healthy"] = True
+                    save_template(_server["db"])
+                    return
+        except OSError:
+            pass
+        if time.monotonic() - _server["started"] > timeout:
+            break
+        time.sleep(0.05)
+    tail = "\n".join(_server["log"].read_text(errors="replace").splitlines()[-15:])
+    raise RuntimeError(f"the local Prefect API server ({_server['url']}) did not start (exit code {proc.poll()}); "
+                       f"its log {_server['log']} ends with:\n{tail}")
