@@ -3,9 +3,17 @@
 Simulates a session (default 500 frames at 640x480) and runs the per-session
 flow on a fresh cache, once with imported estimates (FoundationPose-style poses
 and CoTracker-style tracks) and once with the built-in estimator and tracker.
-Prints frames/s per mode, the per-stage compute times and the accuracy table.
+Prints frames/s per mode for the whole `dynopets annotate` process (wall clock, the acceptance
+figure of issue 8) and its split: start-up (process creation to the flow's first line:
+interpreter, imports, the local Prefect API), the flow itself, and the tail (export of the
+artifact folder, process exit); then the per-stage compute times and the accuracy table.
 
     python benchmarks/bench_annotate.py [--frames 500] [--modes imported builtin] [--object mug] [--with-mocap]
+                                        [--root DIR] [--fresh-prefect]
+
+Every run uses a fresh cache folder (stage store and Prefect home). The Prefect home is seeded
+from this machine's migrated template database (tasks/_server.py) unless --fresh-prefect, which
+measures the very first run on a machine (no template: Prefect migrates its database).
 
 Sessions are reused when present under --root. Without --with-mocap the flow has no calibration, so the
 clock sync / VO stage does not run.
@@ -35,6 +43,8 @@ def main() -> None:
     ap.add_argument("--object", default="mug")
     ap.add_argument("--modes", nargs="+", default=["imported", "builtin"])
     ap.add_argument("--root", type=Path, default=ROOT / "data" / "bench")
+    ap.add_argument("--fresh-prefect", action="store_true",
+                    help="no template Prefect database (the first run on a fresh machine)")
     ap.add_argument("--with-mocap", action="store_true",
                     help="also simulate a calibration session of the same rig and pass it (adds hand-eye, VO clock sync, T_c2m)")
     a = ap.parse_args()
@@ -61,6 +71,8 @@ def main() -> None:
         pf = work / "params.yaml"
         pf.write_text(yaml.safe_dump(doc, sort_keys=False))
         env = dict(os.environ, DYNOPETS_CACHE_DIR=str(work / "cache"))
+        if a.fresh_prefect:
+            env["DYNOPETS_PREFECT_TEMPLATE_DIR"] = str(work / "no-template")
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(sess), "--out", str(work / "out"), "--params", str(pf), *extra],
                        check=True, env=env, stderr=subprocess.DEVNULL)
@@ -68,12 +80,15 @@ def main() -> None:
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         rep = json.loads((work / "out" / "report.json").read_text())
         n = rep["n_frames"]
-        print(f"\n== {mode}: {n} frames in {wall:.1f} s (process, incl. Prefect start-up) = {n / wall:.1f} frames/s; "
-              f"flow total {rep['timing']['total']['wall_s']:.1f} s = {n / rep['timing']['total']['wall_s']:.1f} frames/s; "
-              f"peak RSS of children so far {peak:.0f} MB")
+        tot = rep["timing"]["total"]
+        flow_s, start_s = tot["wall_s"], tot.get("flow_started_after_s")
+        split = "" if start_s is None else f" = start-up {start_s:.1f} + flow {flow_s:.1f} + export/exit {wall - start_s - flow_s:.1f}"
+        print(f"\n== {mode}: {n} frames in {wall:.1f} s (whole process{split}) = {n / wall:.1f} frames/s; "
+              f"flow alone {n / flow_s:.1f} frames/s; peak RSS of children so far {peak:.0f} MB; "
+              f"load average {os.getloadavg()[0]:.2f} at the end; Prefect {'fresh (no template)' if a.fresh_prefect else 'template-seeded'}")
         for k, v in rep["timing"].items():
             if k != "total":
-                print(f"   {k:<12} compute {v['compute_s']} s")
+                print(f"   {k:<12} compute {v['compute_s']} s, waited {v['wall_s']} s")
         from dynopets.cli.annotate_cmds import accuracy_lines
 
         print("\n".join("   " + line for line in accuracy_lines(rep)))

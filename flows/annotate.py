@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from prefect import flow
+from prefect.futures import as_completed
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from dynopets.config import load_params, params_digest
@@ -33,6 +34,16 @@ def _run_name() -> str:
     from prefect.runtime import flow_run
 
     return f"annotate-{Path(flow_run.parameters['session']).name}"
+
+
+def _since_process_start() -> float | None:
+    """Seconds from this process's creation to now (interpreter, imports, Prefect start-up), or None."""
+    try:
+        import psutil
+
+        return round(time.time() - psutil.Process().create_time(), 3)
+    except Exception:  # noqa: BLE001  (only a figure of the timing block)
+        return None
 
 
 def _source(choice: str, imported: str | None, name: str) -> str:
@@ -67,31 +78,46 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     store = Path(P.flow.cache_dir).resolve() / "store"
     dest = Path(out) if out is not None else Path(P.flow.artifacts_dir) / meta.name
     t_start = time.perf_counter()
+    since_process_start = _since_process_start()
     timing: dict[str, dict] = {}
 
-    def run(name: str, fut):
-        t0 = time.perf_counter()
+    def record(name: str, fut, t0: float) -> Path:
         folder = fut.result()
         compute = stage_timing(folder)
         timing[name] = {"wall_s": round(time.perf_counter() - t0, 3), "compute_s": None if compute is None else round(compute, 3)}
         return folder
 
+    def run(name: str, fut) -> Path:
+        return record(name, fut, time.perf_counter())
+
     obj = meta.object
-    run("check", check_stage.submit(store=store, session=session, params=P.check))
-    cad_f = cad_stage.submit(store=store, scan=session / obj.scan, category=obj.category.value, name=obj.name,
-                             obj_id=obj.id, units=obj.scan_units.value, params=P.cad)
     abs_src = _source(P.flow.absolute_source, meta.estimates.foundationpose, "foundationpose")
     trk_src = _source(P.flow.tracks_source, meta.estimates.cotracker, "cotracker")
+    check_f = check_stage.submit(store=store, session=session, params=P.check)
+    # the CAD stage reads only the scan, so it overlaps the check (which decodes every frame);
+    # everything that reads the session's frames waits for the check to pass
+    cad_f = cad_stage.submit(store=store, scan=session / obj.scan, category=obj.category.value, name=obj.name,
+                             obj_id=obj.id, units=obj.scan_units.value, params=P.cad)
+    run("check", check_f)
     trk_f = tracks_stage.submit(store=store, session=session, source=trk_src, params=P.relative)
+    raw_f = None  # an import does not need the CAD model; the built-in estimator does
+    if abs_src != "builtin":
+        raw_f = absolute_stage.submit(store=store, session=session, source=abs_src, model=None, params=P.absolute)
     sync_f = None
     if calibration is None and calibration_session is not None:
         calibration = run("handeye", handeye_stage.submit(store=store, calib_session=Path(calibration_session).resolve(), params=P.calib, seed=P.seed))
     if calibration is not None and meta.mocap is not None:
         sync_f = sync_stage.submit(store=store, session=session, calibration=Path(calibration).resolve(), params=P.calib, seed=P.seed)
-    model = run("cad", cad_f)
-    raw_f = absolute_stage.submit(store=store, session=session, source=abs_src, model=model if abs_src == "builtin" else None, params=P.absolute)
-    tracks = run("tracks", trk_f)
-    edges_f = edges_stage.submit(store=store, session=session, tracks=tracks, params=P.relative, seed=P.seed)
+    # submit each dependent as soon as its input is there, whichever of CAD and tracks finishes first
+    t0 = time.perf_counter()
+    for f in as_completed([cad_f, trk_f]):
+        if f is cad_f:
+            model = record("cad", f, t0)
+            if raw_f is None:
+                raw_f = absolute_stage.submit(store=store, session=session, source=abs_src, model=model, params=P.absolute)
+        else:
+            tracks = record("tracks", f, t0)
+            edges_f = edges_stage.submit(store=store, session=session, tracks=tracks, params=P.relative, seed=P.seed)
     raw = run("absolute", raw_f)
     refined = run("smooth", smooth_stage.submit(store=store, raw=raw, model=model, obj_id=obj.id, params=P.absolute))
     edges = run("edges", edges_f)
@@ -101,7 +127,7 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
                                       model=model, flow=P.flow, view=P.view)
     sync = run("sync", sync_f) if sync_f is not None else None
     diag = run("diagnostics", diag_f)
-    timing["total"] = {"wall_s": round(time.perf_counter() - t_start, 3)}
+    timing["total"] = {"wall_s": round(time.perf_counter() - t_start, 3), "flow_started_after_s": since_process_start}
     stages = {"raw": raw, "refined": refined, "edges": edges, "fused": fused, "model": model, "sync": sync, "diagnostics": diag}
     # the digest covers every parameter that affects results (not where caches and artifacts live)
     P_results = P.model_copy(update={"flow": P.flow.model_copy(update={"cache_dir": "", "artifacts_dir": ""})})

@@ -15,6 +15,7 @@ import rerun as rr
 from numpy.typing import NDArray
 
 from dynopets.session.loader import Session
+from dynopets.session.prefetch import prefetched
 from dynopets.viz.overlay import SOURCE_COLORS, overlay_frame
 from dynopets.viz.rr import open_recording, set_frame, trajectory, transform
 
@@ -86,14 +87,19 @@ def write_diagnostics(
     bar, task = _progress(s.n_frames, f"diagnostics {s.name}", progress)
     ok = False
     try:
-        for i in range(s.n_frames):
+        def load(i: int) -> tuple:
+            """The images frame ``i`` needs (decoded ahead, on a second thread)."""
             want_img = rec is not None and i % every_nth == 0
+            rgb = s.rgb(i) if writer is not None or want_img else None
+            return want_img, rgb, s.mask(i) if want_img else None, s.depth_raw(i) if want_img else None
+
+        for i, (want_img, rgb, mask, depth) in prefetched(load, range(s.n_frames)):
             img = None
-            if writer is not None or want_img:
-                img = overlay_frame(s.rgb(i), {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
+            if rgb is not None:
+                img = overlay_frame(rgb, {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
                                     label=f"frame {int(s.frame_ids[i])} {flags[i]}")
             if rec is not None:
-                _log_frame(rec, s, i, sources, series, flags, img if want_img else None, jpeg_quality)
+                _log_frame(rec, s, i, sources, series, flags, img if want_img else None, jpeg_quality, mask, depth)
             if writer is not None:
                 writer.append_data(img)
             if bar is not None:
@@ -124,7 +130,8 @@ def _log_static(rec, s: Session, sources: dict[str, NDArray[np.float64]]) -> Non
         rec.log(f"camera/trajectories/{name}", trajectory(T, SOURCE_COLORS.get(name, (200, 200, 200))), static=True)
 
 
-def _log_frame(rec, s: Session, i: int, sources: dict, series: dict, flags: list[str], img, jpeg_quality: int) -> None:
+def _log_frame(rec, s: Session, i: int, sources: dict, series: dict, flags: list[str], img, jpeg_quality: int,
+               mask: NDArray[np.bool_] | None, depth_raw: NDArray[np.uint16] | None) -> None:
     set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
     for name, T in sources.items():
         if np.isfinite(T[i]).all():
@@ -137,8 +144,7 @@ def _log_frame(rec, s: Session, i: int, sources: dict, series: dict, flags: list
         rec.log("series/flagged", rr.Scalars([1.0]))
     if img is not None:
         rec.log("camera/rgb/overlay", rr.Image(img).compress(jpeg_quality=jpeg_quality))
-        mask = s.mask(i)
         if mask is not None:
             rec.log("camera/rgb/mask", rr.SegmentationImage(mask.astype(np.uint8)))
         # raw uint16 depth with its scale: half the bytes of float metres
-        rec.log("depth", rr.DepthImage(s.depth_raw(i), meter=1.0 / s.meta.sensor.depth_scale_m))
+        rec.log("depth", rr.DepthImage(depth_raw, meter=1.0 / s.meta.sensor.depth_scale_m))
