@@ -383,11 +383,15 @@ fusion:
     outlier_information: 100.0
     flag_level: {accepted: reliable, symmetry_remapped: reliable, rejected_outlier: unreliable, no_measurement: outlier}  # rejected: refined = smoother's interpolation
     rejected_smoother_information: true  # rejected frames: information from the smoother's own covariance (clipped)
+    motion_edges: true        # the smoother's frame-to-frame motion as between-factors (RTS cross-covariance information)
+    motion_information_scale: 1.0
+    symmetry_align: true      # continuous symmetry: rotate the priors about the axis into the relative edges' angle
+    symmetry_huber_deg: 2.0
     prior_frame: object       # object: about the object origin | camera: GTSAM node tangent of T_c2o
     robust_kernel: none       # none | huber | cauchy (absolute priors)
     robust_k: 3.0
-    relative_robust_kernel: none
-    relative_robust_k: 3.0
+    relative_robust_kernel: cauchy   # wrong edges with few tracks (hand occlusion) claim high information; see docs/fusion.md
+    relative_robust_k: 5.0          # whitened units of a 6-dof factor (typical norm sqrt(6) = 2.45; chi2_6(0.999) = 4.74^2)
   lm:
     max_iterations: 100
     relative_error_tol: 1.0e-10

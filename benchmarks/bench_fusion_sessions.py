@@ -19,6 +19,7 @@ for asymmetric objects).
 
     python benchmarks/bench_fusion_sessions.py                 # simulate + annotate what is missing, then fuse
     python benchmarks/bench_fusion_sessions.py --fuse-only     # only re-fuse the stored inputs (seconds)
+    python benchmarks/bench_fusion_sessions.py --fuse-only --resmooth   # re-smooth the stored raw estimates, then fuse
     python benchmarks/bench_fusion_sessions.py --worst 5       # also list the worst fused frames per session
 """
 
@@ -131,6 +132,18 @@ def evaluate(session: Path, inp: Path, fused_dir: Path, res) -> dict:
     }
 
 
+def resmooth(inp: Path, params) -> None:
+    """Re-run the smoother on the stored raw estimates with the current library (the smooth stage's work)."""
+    from dynopets.absolute.estimates import AbsoluteEstimates
+    from dynopets.absolute.outputs import write_result
+    from dynopets.absolute.smoother import smooth_estimates
+    from dynopets.absolute.symmetry import SymmetryGroup
+
+    est = AbsoluteEstimates.load(inp / "absolute" / "raw.npz")
+    sym = SymmetryGroup.from_models_info(inp / "cad" / "model" / "models_info.json")
+    write_result(smooth_estimates(est, params.absolute.smoother, sym), inp / "smooth" / "refined", plot=False)
+
+
 def fuse_one(session: Path, inp: Path, params) -> tuple[dict, float]:
     from dynopets.fusion.run import fuse_files
 
@@ -151,6 +164,7 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--fuse-only", action="store_true", help="only re-run fusion on stored inputs")
+    ap.add_argument("--resmooth", action="store_true", help="also re-run the smoother on the stored raw estimates first")
     ap.add_argument("--no-ycb", action="store_true")
     ap.add_argument("--only", nargs="*", help="session names to run (default all)")
     ap.add_argument("--params", type=Path, default=None, help="params.yaml for the fusion step (default the project's)")
@@ -178,6 +192,8 @@ def main() -> None:
         if not (inp / "flow_report.json").exists():
             print(f"{name}: no stored inputs under {inp} (run without --fuse-only first)")
             continue
+        if a.resmooth:
+            resmooth(inp, params)
         ev, dt = fuse_one(sess, inp, params)
         rows.append((name, ev, dt))
         if a.worst:

@@ -34,7 +34,7 @@ def absolute_stage(out: Path, session: Path, source: str, model: Path | None, pa
     (out / "absolute.json").write_text(json.dumps({"source": source, "warnings": warnings}, indent=2) + "\n")
 
 
-@stage_task("smooth", version="1")
+@stage_task("smooth", version="2")
 def smooth_stage(out: Path, raw: Path, model: Path | None, obj_id: int, params: AbsoluteParams) -> None:
     """Outlier-gated, symmetry-aware smoothing; writes the smoother's folder ``refined/``."""
     from dynopets.absolute.estimates import AbsoluteEstimates

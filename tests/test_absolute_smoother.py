@@ -59,6 +59,36 @@ def test_nees_of_smoothed_states_is_consistent(tau):
     assert lo <= np.mean(nees) <= hi, (np.mean(nees), lo, hi)
 
 
+@pytest.mark.parametrize("tau", [0.0, 0.4])
+def test_nees_of_smoothed_motion_is_consistent(tau):
+    """The frame-to-frame increments' covariance (from the RTS cross-covariances) is consistent:
+    mean NEES of ``Log(inv(D_s) @ D_true)``, ``D = T_k @ inv(T_k+1)``, within the 95% band for 6 dof,
+    and far below what the marginals alone (errors assumed independent in time) would give."""
+    from dynopets.absolute.smoother import motion_covariance
+    from dynopets.geometry.se3 import inv_T, se3_log
+
+    p = SmootherParams(sigma_acc=0.3, sigma_ang_acc=1.0, meas_sigma_t_m=(0.002, 0.003, 0.005),
+                       meas_sigma_rot_deg=1.5, init_sigma_v=0.1, init_sigma_w=0.5, gate_prob=0.99999,
+                       meas_corr_time_s=tau, meas_white_frac=0.3)
+    Rm = measurement_cov(np.ones(1), p)[0]
+    nm = noise_model(p)
+    nees, nees_indep = [], []
+    for s in range(20):
+        sy = simulate_cv(100, 1 / 15, p.sigma_ang_acc**2, p.sigma_acc**2, Rm, s, sigma_w0=0.5, sigma_v0=0.1,
+                         drop=0.1, tau=tau, Sb=nm.Sb)
+        r = smooth_estimates(_est(sy.t, sy.T_meas), p)
+        C = motion_covariance(r.T_refined, r.cov_pose_gtsam, r.cov_cross_gtsam)
+        T, G = r.T_refined, sy.T_true
+        d = se3_log(inv_T(T[:-1] @ inv_T(T[1:])) @ (G[:-1] @ inv_T(G[1:])))
+        nees += list(np.einsum("ni,ni->n", d, np.linalg.solve(C, d[..., None])[..., 0]))
+        C0 = motion_covariance(T, r.cov_pose_gtsam, np.zeros_like(r.cov_cross_gtsam))  # cross terms ignored
+        nees_indep += list(np.einsum("ni,ni->n", d, np.linalg.solve(C0, d[..., None])[..., 0]))
+    n = len(nees)
+    lo, hi = chi2.ppf([0.025, 0.975], 6 * n) / n
+    assert lo <= np.mean(nees) <= hi, (np.mean(nees), lo, hi)
+    assert np.mean(nees_indep) < 0.5 * lo, np.mean(nees_indep)  # ignoring the correlation overstates the increments' noise
+
+
 def test_outliers_and_bursts_are_flagged_and_jitter_reduced():
     t, G = smooth_motion(300, 15.0, seed=1)
     Tm, ev = corrupt(G, seed=2, n_outliers=8, n_bursts=3, burst_len=6, missing=0.03)

@@ -94,9 +94,11 @@ def test_bad_sparse_edge_is_rejected_and_harmless():
     ea, _ = pose_errors(pr.abs_poses.T_o2c, pr.T_o2c_true)
     assert r.level[105] == "reliable"
     assert et[95:116].max() <= ea[95:116].max() + 1e-9
-    # the same problem without the screening: frame 105 is blamed through the wrong edge and follows it,
-    # ending worse than any absolute pose around it
-    r0 = fuse(pr.abs_poses, edges, _with(edge_check=False), K=pr.K, box_corners_o=pr.corners)
+    # the same problem without the screening (and without the relative edges' robust kernel, which softens
+    # it): frame 105 is blamed through the wrong edge and follows it, ending worse than any absolute pose around it
+    P0 = _with(edge_check=False)
+    P0 = P0.model_copy(update={"graph": P0.graph.model_copy(update={"relative_robust_kernel": "none"})})
+    r0 = fuse(pr.abs_poses, edges, P0, K=pr.K, box_corners_o=pr.corners)
     e0, _ = pose_errors(r0.T_o2c_fused, pr.T_o2c_true)
     assert r0.level[105] != "reliable" and e0[105] > 1.5 * et[105] and e0[105] > ea[95:116].max()
 

@@ -160,7 +160,7 @@ def test_robust_kernel_limits_outlier_pull():
     err = {}
     for kern in ("none", "cauchy"):
         g = build_graph(frames, inv_T(T_abs), info, np.ones(n, bool), frames[:-1], frames[1:], Z, L,
-                        GP.model_copy(update={"robust_kernel": kern, "robust_k": 2.0}))
+                        GP.model_copy(update={"robust_kernel": kern, "robust_k": 2.0, "relative_robust_kernel": "none"}))
         res = solve(g, frames, inv_T(T_abs), LM)
         err[kern] = np.linalg.norm(inv_T(res.X)[10, :3, 3] - T[10, :3, 3])
     assert err["cauchy"] < 0.5 * err["none"]

@@ -6,7 +6,8 @@ Folder layout (written atomically, all or nothing)::
       raw.tum          input estimates (frames with one), TUM t tx ty tz qx qy qz qw
       refined.tum      smoothed T_o2c, every frame
       refined.npz      frame_index, t, T_o2c (= T_refined), flags (one label per frame, see below),
-                       T_raw, T_refined, velocity, cov (n x n), cov_pose_gtsam (6x6), flag_bits,
+                       T_raw, T_refined, velocity, cov (n x n), cov_pose_gtsam (6x6),
+                       cov_cross_gtsam ((N-1) x 6x6, consecutive frames), flag_bits,
                        d2, innovation, turned_deg, gate, iterations
       flags.csv        index,t,flag,flags_all,d2,turned_deg
 
@@ -32,7 +33,7 @@ from dynopets.absolute.smoother import Flag, SmoothResult, flag_label, flag_name
 from dynopets.io import atomic_dir
 from dynopets.io.tum import format_tum
 
-_FIELDS = ["frame_index", "t", "T_raw", "T_refined", "velocity", "cov", "cov_pose_gtsam", "d2",
+_FIELDS = ["frame_index", "t", "T_raw", "T_refined", "velocity", "cov", "cov_pose_gtsam", "cov_cross_gtsam", "d2",
            "innovation", "turned_deg"]
 
 

@@ -150,19 +150,24 @@ def run_filter(
     return FilterRun(Xf, Pf, Xp, Pp, F, d2, acc, Tz, turned)
 
 
-def rts(run: FilterRun) -> tuple[list[State], Array]:
+def rts(run: FilterRun) -> tuple[list[State], Array, Array]:
     """Rauch-Tung-Striebel backward pass (see the module docstring).
 
     Returns
     -------
     Xs : list of State, length N
-    Ps : ndarray, shape (N, 12, 12)
-        Smoothed covariances, each in the tangent at its own smoothed mean.
+    Ps : ndarray, shape (N, n, n)
+        Smoothed covariances, each in the tangent at its own smoothed mean (n = 12 or 18).
+    Pc : ndarray, shape (N - 1, n, n)
+        Smoothed cross-covariances ``Cov(e_k, e_k+1)`` of consecutive states, each error in
+        the tangent at its own smoothed mean: ``B_k G_k A_k+1 Ps_k+1`` (Sarkka 2013, eq. 8.31,
+        ``Cov = G_k P_s,k+1``, moved into the smoothed tangents with the steps' ``A`` and ``B``).
     """
     n = len(run.Xf)
     m = run.Pf.shape[1]
     Xs: list[State] = [None] * n  # type: ignore[list-item]
     Ps = np.zeros((n, m, m))
+    Pc = np.zeros((max(n - 1, 0), m, m))
     Xs[-1], Ps[-1] = run.Xf[-1], run.Pf[-1]
     for k in range(n - 2, -1, -1):
         xp, xs1 = run.Xp[k + 1], Xs[k + 1]
@@ -179,7 +184,8 @@ def rts(run: FilterRun) -> tuple[list[State], Array]:
         P = B @ P @ B.T
         Xs[k] = run.Xf[k].boxplus(c)
         Ps[k] = 0.5 * (P + P.T)
-    return Xs, Ps
+        Pc[k] = B @ G @ A @ Ps[k + 1]
+    return Xs, Ps, Pc
 
 
 def residuals_to(X: list[State], T_z: Array) -> tuple[Array, Array]:

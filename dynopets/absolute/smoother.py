@@ -79,6 +79,9 @@ class SmoothResult:
         Smoothed error-state covariance ``[dtheta (object), dp (camera), dw, dv[, db]]``, n = 12 or 18.
     cov_pose_gtsam : ndarray, shape (N, 6, 6)
         Pose covariance in GTSAM Pose3's local tangent ``[omega, v]`` (both object frame).
+    cov_cross_gtsam : ndarray, shape (N - 1, 6, 6)
+        Cross-covariance of consecutive poses in the same tangents, ``Cov(eta_k, eta_k+1)``
+        (the smoother's errors are correlated in time; :func:`motion_covariance`).
     flags : ndarray of int, shape (N,)
         :class:`Flag` bits.
     d2 : ndarray, shape (N,)
@@ -100,6 +103,7 @@ class SmoothResult:
     velocity: Array
     cov: Array
     cov_pose_gtsam: Array
+    cov_cross_gtsam: Array
     flags: NDArray[np.int64]
     d2: Array
     innovation: Array
@@ -158,12 +162,55 @@ def nm_bias(nm: Noise) -> Array:
     return np.zeros((6, 6)) if nm.Sb is None else nm.Sb
 
 
-def _gtsam_cov(T: Array, cov: Array) -> Array:
-    """Pose block of ``cov`` in GTSAM's ``[omega, v]`` body frame: ``v = R^T dp``."""
+def _to_body(T: Array) -> Array:
+    """``blockdiag(I, R^T)``: the error ``[dtheta, dp]`` to GTSAM's body ``[omega, v]``, shape (N, 6, 6)."""
     A = np.zeros((len(T), 6, 6))
     A[:, :3, :3] = np.eye(3)
     A[:, 3:, 3:] = np.swapaxes(T[:, :3, :3], 1, 2)
+    return A
+
+
+def _gtsam_cov(T: Array, cov: Array) -> Array:
+    """Pose block of ``cov`` in GTSAM's ``[omega, v]`` body frame: ``v = R^T dp``."""
+    A = _to_body(T)
     return A @ cov[:, :6, :6] @ np.swapaxes(A, 1, 2)
+
+
+def _gtsam_cross(T: Array, cross: Array) -> Array:
+    """Pose blocks of consecutive cross-covariances in the body frames, shape (N - 1, 6, 6)."""
+    A = _to_body(T)
+    return A[:-1] @ cross[:, :6, :6] @ np.swapaxes(A[1:], 1, 2)
+
+
+def motion_covariance(T_o2c: Array, cov: Array, cross: Array) -> Array:
+    """Covariance of the smoothed frame-to-frame motion, as a pose-graph between-factor sees it.
+
+    With the right perturbations ``T_true = T @ exp(eta)`` of :attr:`SmoothResult.cov_pose_gtsam`,
+    the increment ``D_k = T_k @ inv(T_k+1)`` (``inv(X_k) @ X_k+1`` of the fusion's nodes
+    ``X = T_c2o``) is perturbed as ``D_true = D @ exp(delta)`` with
+    ``delta = Ad(T_k+1) (eta_k - eta_k+1)`` to first order, so
+    ``Cov(delta) = Ad(T_k+1) (P_k + P_k+1 - C_k - C_k^T) Ad(T_k+1)^T``.
+
+    Parameters
+    ----------
+    T_o2c : ndarray, shape (N, 4, 4)
+        Smoothed poses.
+    cov : ndarray, shape (N, 6, 6)
+        ``cov_pose_gtsam``.
+    cross : ndarray, shape (N - 1, 6, 6)
+        ``cov_cross_gtsam``.
+
+    Returns
+    -------
+    cov_delta : ndarray, shape (N - 1, 6, 6)
+        In the ``[omega, v]`` tangent of the increment (rad^2, m^2).
+    """
+    from dynopets.geometry.se3 import adjoint
+
+    S = cov[:-1] + cov[1:] - cross - np.swapaxes(cross, 1, 2)
+    Ad = adjoint(T_o2c[1:])
+    C = Ad @ S @ np.swapaxes(Ad, 1, 2)
+    return 0.5 * (C + np.swapaxes(C, 1, 2))
 
 
 def smooth_estimates(
@@ -219,7 +266,7 @@ def smooth_estimates(
         x0 = state_from(Tz[k0], nm)
         run = run_filter(t, Tz, Rm, used, x0, prior_cov(Rm[k0], p.init_sigma_w, p.init_sigma_v, nm, 1e4), nm, None,
                          sym, gate)
-        Xs, Ps = rts(run)
+        Xs, Ps, Pc = rts(run)
         Ts = poses_of(Xs)
         Tm, turned = Tz.copy(), np.zeros(len(t))
         y, H = residuals_to(Xs, Tm)
@@ -246,6 +293,6 @@ def smooth_estimates(
     flags[valid & (turned > p.symmetry_flag_deg)] |= Flag.REMAPPED
     return SmoothResult(
         frame_index=est.frame_index, t=t, T_raw=Tz, T_refined=Ts, velocity=velocities_of(Xs), cov=Ps,
-        cov_pose_gtsam=_gtsam_cov(Ts, Ps), flags=flags, d2=d2, innovation=y, turned_deg=turned,
+        cov_pose_gtsam=_gtsam_cov(Ts, Ps), cov_cross_gtsam=_gtsam_cross(Ts, Pc), flags=flags, d2=d2, innovation=y, turned_deg=turned,
         gate=gate, iterations=it,
     )

@@ -45,6 +45,12 @@ class GraphParams(Section):
         "translation of the object origin; 'camera' = GTSAM's node tangent of X = T_c2o (a left perturbation of "
         "T_o2c in the camera frame, about the camera origin)",
     )
+    motion_edges: bool = Field(
+        True, description="between-factors of the smoother's own frame-to-frame motion, with the information of its "
+        "RTS cross-covariances (refined.npz cov_cross_gtsam), between consecutive frames whose priors are both reliable: "
+        "the smoothed poses' errors are correlated in time, which independent priors cannot say",
+    )
+    motion_information_scale: float = Field(1.0, gt=0, description="scale of the motion edges' information")
     symmetry_align: bool = Field(
         True, description="objects with a continuous symmetry: rotate each absolute prior about the symmetry axis into "
         "the relative edges' angle before fusing (the angle is unobservable to the absolute estimator; docs/fusion.md)",
@@ -52,8 +58,8 @@ class GraphParams(Section):
     symmetry_huber_deg: float = Field(2.0, gt=0, description="Huber width (deg) of the robust angle synchronisation over the edges")
     robust_kernel: Literal["none", "huber", "cauchy"] = Field("none", description="robust kernel on absolute priors")
     robust_k: float = Field(3.0, gt=0, description="kernel width in whitened units (sigmas)")
-    relative_robust_kernel: Literal["none", "huber", "cauchy"] = Field("none", description="robust kernel on relative edges")
-    relative_robust_k: float = Field(3.0, gt=0, description="kernel width of the relative edges' kernel")
+    relative_robust_kernel: Literal["none", "huber", "cauchy"] = Field("cauchy", description="robust kernel on relative edges")
+    relative_robust_k: float = Field(5.0, gt=0, description="kernel width of the relative edges' kernel (whitened units of a 6-dof factor)")
 
 
 class LMParams(Section):

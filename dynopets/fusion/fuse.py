@@ -22,6 +22,7 @@ from dynopets.fusion.graph import (
 )
 from dynopets.fusion.inputs import AbsolutePoses
 from dynopets.fusion.overrides import LoadedOverrides, resolve_overrides
+from dynopets.fusion.motion import motion_edges
 from dynopets.fusion.symmetry import align_to_edges
 from dynopets.fusion.reliability import (
     Scores, Thresholds, chain_sigmas, decide, measure, project_abs, reason_text, relative_only, update_thresholds,
@@ -251,6 +252,19 @@ def fuse(
     keep = np.ones(len(ei), bool) if not edges_rejected else keep
     ei, ej, Z, L = (a[keep] for a in all_edges)
     check_constrained(frames, lam_now() > 0, ei, ej)
+    mot = motion_edges(abs_poses, frames, T_abs, sym, gp.motion_information_scale) if gp.motion_edges else None
+    if gp.motion_edges and mot is None:
+        notes.append("motion edges off: the absolute input has no smoother cross-covariances (refined.npz cov_cross_gtsam)")
+
+    def graph_now(node_info: NDArray[np.float64], lam: NDArray[np.float64]):
+        """The factor graph of the current levels: priors, relative edges, motion edges between reliable priors."""
+        if mot is None:
+            return build_graph(frames, X_abs, node_info, lam > 0, ei, ej, Z, L, gp)
+        rel = np.array([lv == "reliable" for lv in level])
+        m = rel[mot.pa] & rel[mot.pb]
+        return build_graph(frames, X_abs, node_info, lam > 0, np.r_[ei, mot.i[m]], np.r_[ej, mot.j[m]],
+                           np.concatenate([Z, mot.Z[m]]), np.concatenate([L, mot.info[m]]), gp)
+
     X_abs = inv_T(T_abs)
     X = initial_values(frames, X_abs, has_abs, ei, ej, Z)
     if rp.enabled:
@@ -274,7 +288,7 @@ def fuse(
             lam = lam_now()
             node_info = prior_information(T_abs, lam, gp.prior_frame)
             if dirty:
-                g = build_graph(frames, X_abs, node_info, lam > 0, ei, ej, Z, L, gp)
+                g = graph_now(node_info, lam)
                 res = solve(g, frames, X, params.lm)
                 X = res.X
             trusted = np.array([lv == "reliable" for lv in level]) & has_abs
@@ -322,7 +336,7 @@ def fuse(
         if not converged:  # the last round changed weights: solve once more so the output matches them
             lam = lam_now()
             node_info = prior_information(T_abs, lam, gp.prior_frame)
-            g = build_graph(frames, X_abs, node_info, lam > 0, ei, ej, Z, L, gp)
+            g = graph_now(node_info, lam)
             res = solve(g, frames, X, params.lm)
             X = res.X
             trusted = np.array([lv == "reliable" for lv in level]) & has_abs

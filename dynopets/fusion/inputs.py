@@ -69,6 +69,9 @@ class AbsolutePoses:
     cov : ndarray, shape (N, 6, 6), optional
         The smoother's per-frame covariance, ``[omega, v]`` of the object-frame right perturbation
         (``refined.npz`` ``cov_pose_gtsam``), rad^2 and m^2.
+    cov_cross : ndarray, shape (N - 1, 6, 6), optional
+        Cross-covariance of consecutive rows in the same tangents (``cov_cross_gtsam``); with
+        ``cov`` it gives the smoother's motion edges (:func:`dynopets.absolute.smoother.motion_covariance`).
     """
 
     frame_index: NDArray[np.int64]
@@ -77,6 +80,7 @@ class AbsolutePoses:
     flags: list[str]
     source: str = ""
     cov: NDArray[np.float64] | None = None
+    cov_cross: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.frame_index)
@@ -95,6 +99,12 @@ class AbsolutePoses:
             if c.shape != (n, 6, 6) or not np.isfinite(c).all():
                 raise FusionError(f"{self.source}: cov_pose_gtsam must be finite with shape ({n}, 6, 6), got {c.shape}")
             self.cov = c
+        if self.cov_cross is not None:
+            c = np.asarray(self.cov_cross, dtype=np.float64)
+            if self.cov is None or c.shape != (max(n - 1, 0), 6, 6) or not np.isfinite(c).all():
+                raise FusionError(f"{self.source}: cov_cross_gtsam must be finite with shape ({n - 1}, 6, 6) "
+                                  f"next to cov_pose_gtsam, got {c.shape}")
+            self.cov_cross = c
 
 
 def _read_flags(path: Path) -> tuple[NDArray[np.int64], NDArray[np.float64] | None, list[str]]:
@@ -186,7 +196,7 @@ def read_absolute(
         raise FusionError(f"{p}: absolute pose file not found")
     idx = None
     flags: list[str] | None = None
-    cov = None
+    cov = cross = None
     if p.suffix.lower() == ".npz":
         z = np.load(p)
         if "T_o2c" not in z.files:
@@ -199,6 +209,8 @@ def read_absolute(
             flags = [str(f) for f in z["flags"]]
         if "cov_pose_gtsam" in z.files:
             cov = np.asarray(z["cov_pose_gtsam"], dtype=np.float64)
+        if "cov_cross_gtsam" in z.files:
+            cross = np.asarray(z["cov_cross_gtsam"], dtype=np.float64)
     else:
         try:
             t, T = read_tum(p)
@@ -232,8 +244,10 @@ def read_absolute(
     if flags is None:
         flags = ["accepted"] * n
     if cov is not None and flags_path is not None and "frame_index" not in np.load(p).files:
-        cov = None  # rows may have been re-ordered by the flags file
-    return AbsolutePoses(np.asarray(idx, np.int64), np.asarray(t, np.float64), T, flags, source, cov)
+        cov = cross = None  # rows may have been re-ordered by the flags file
+    if cov is None:
+        cross = None
+    return AbsolutePoses(np.asarray(idx, np.int64), np.asarray(t, np.float64), T, flags, source, cov, cross)
 
 
 def box_from_model(path: str | os.PathLike, scale: float = 1.0) -> NDArray[np.float64]:

@@ -76,7 +76,7 @@ def relative_only(
     X0 = initial_values(frames, X_abs, anchor, ei, ej, Z)
     g = build_graph(
         frames, X_abs, prior_information(T_o2c_abs, anchor.astype(float), "camera"), anchor, ei, ej, Z, info,
-        params.graph.model_copy(update={"robust_kernel": "none"}),
+        params.graph.model_copy(update={"robust_kernel": "none", "relative_robust_kernel": "none"}),  # Gaussian: s0 needs it
     )
     used = deg > 0
     res = solve(g, frames[used], X0[used], params.lm)
