@@ -260,7 +260,9 @@ def fuse(
         """The factor graph of the current levels: priors, relative edges, motion edges between reliable priors."""
         if mot is None:
             return build_graph(frames, X_abs, node_info, lam > 0, ei, ej, Z, L, gp)
-        rel = np.array([lv == "reliable" for lv in level])
+        # a reliable prior, or a frame only the smoother judged (it rejected the measurement, or had none, so its
+        # refined pose and motion there are the motion model's interpolation, not a wrong measurement followed)
+        rel = np.array([lv == "reliable" or src == "smoother" for lv, src in zip(level, source)])
         m = rel[mot.pa] & rel[mot.pb]
         return build_graph(frames, X_abs, node_info, lam > 0, np.r_[ei, mot.i[m]], np.r_[ej, mot.j[m]],
                            np.concatenate([Z, mot.Z[m]]), np.concatenate([L, mot.info[m]]), gp)
