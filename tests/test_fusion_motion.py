@@ -74,3 +74,23 @@ def test_motion_edges_need_the_cross_covariances():
     ap2 = AbsolutePoses(ap.frame_index, ap.t, ap.T_o2c, ap.flags, "no cross", ap.cov, None)
     r = fuse(ap2, pr.edges, load_params().fusion, K=pr.K, box_corners_o=pr.corners)
     assert any("motion edges off" in n for n in r.notes)
+
+
+def test_symmetric_motion_edges_converge_and_help():
+    """Continuous symmetry: the motion edges carry no information about the axis (up to a 1e-6 floor that
+    keeps GTSAM's LM well-posed); the priors' angle wanders like a smoother's; LM must make real steps and
+    the fused poses beat the priors."""
+    from dynopets.absolute.symmetry import SymmetryGroup
+    from dynopets.metrics.session_eval import nearest_to_truth
+
+    can = SymmetryGroup(axis=np.array([0.0, 1.0, 0.0]), offset=np.array([0.004, 0.0, -0.003]))
+    pr, ap = _smoothed_problem(1)
+    T = pr.T_o2c_true
+    phi = np.cumsum(np.random.default_rng(5).normal(0, np.radians(3.0), len(T)))
+    aps = AbsolutePoses(ap.frame_index, ap.t, ap.T_o2c @ can.continuous(phi), ap.flags, "sym", ap.cov, ap.cov_cross)
+    r = fuse(aps, pr.edges, load_params().fusion, K=pr.K, box_corners_o=pr.corners, sym=can)
+    assert not any("made no step" in n for n in r.notes)
+    assert r.rounds[0]["lm_iterations"] > 0 and r.rounds[0]["final_error"] < 0.5 * r.rounds[0]["initial_error"]
+    ef, _ = pose_errors(nearest_to_truth(r.T_o2c_fused, T, can), T)
+    ea, _ = pose_errors(nearest_to_truth(aps.T_o2c, T, can), T)
+    assert ef.mean() < ea.mean()

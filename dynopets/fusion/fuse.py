@@ -298,6 +298,9 @@ def fuse(
             rinfo = {"round": rnd, "solved": dirty, "lm_iterations": res.iterations, "initial_error": res.initial_error,
                      "final_error": res.final_error, "n_reliable": int(trusted.sum()), "n_new_decisions": 0}
             rounds.append(rinfo)
+            if dirty and rnd == 1 and res.iterations == 0 and res.initial_error > 1e-9:
+                notes.append(f"Levenberg-Marquardt made no step from the initial error {res.initial_error:.4g}: GTSAM found "
+                             "the linearised system indeterminate or ill-conditioned; the fused poses are the initial values")
             if bar is not None:
                 bar.advance(task)
             if not rp.enabled:

@@ -26,6 +26,7 @@ from dynopets.absolute.symmetry import SymmetryGroup
 from dynopets.fusion.inputs import AbsolutePoses
 from dynopets.geometry.se3 import adjoint, inv_T
 
+FREE_FLOOR = 1e-6  # relative information kept about a continuous symmetry axis (see free_direction_removed)
 MAX_INFORMATION = 1e10  # eigenvalue cap (1/rad^2, 1/m^2): 10 urad / 10 um, far below any real increment noise
 
 
@@ -52,15 +53,20 @@ class MotionEdges:
     info: NDArray[np.float64]
 
 
-def free_direction_removed(info: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Information with the direction ``u`` made uninformative (Schur complement).
+def free_direction_removed(info: NDArray[np.float64], u: NDArray[np.float64], floor: float = 0.0) -> NDArray[np.float64]:
+    """Information with the direction ``u`` made (almost) uninformative (Schur complement).
 
-    ``L' = L - (L u)(L u)^T / (u^T L u)``, so ``L' u = 0`` and nothing else is lost.
+    ``L' = L - (L u)(L u)^T / (u^T L u) + floor * tr(L) * u u^T / |u|^2``: with ``floor = 0``,
+    ``L' u = 0`` and nothing else is lost.
 
     Parameters
     ----------
     info : ndarray, shape (M, 6, 6)
     u : ndarray, shape (M, 6)
+    floor : float
+        Relative information left along ``u``. GTSAM's Levenberg-Marquardt handles an exactly
+        rank-deficient factor badly (on the can session it stalled at 6.6x the error it reaches
+        with ``floor = 1e-6``, or made no step at all), so :func:`motion_edges` keeps ``1e-6``.
 
     Returns
     -------
@@ -69,6 +75,9 @@ def free_direction_removed(info: NDArray[np.float64], u: NDArray[np.float64]) ->
     Lu = np.einsum("nij,nj->ni", info, u)
     q = np.einsum("ni,ni->n", u, Lu)
     out = info - np.einsum("ni,nj->nij", Lu, Lu) / np.maximum(q, 1e-300)[:, None, None]
+    if floor > 0:
+        un = u / np.linalg.norm(u, axis=1)[:, None]
+        out = out + floor * np.trace(info, axis1=1, axis2=2)[:, None, None] * np.einsum("ni,nj->nij", un, un)
     return 0.5 * (out + np.swapaxes(out, 1, 2))
 
 
@@ -102,7 +111,7 @@ def motion_edges(
     L = scale * np.einsum("nik,nk,njk->nij", V, lam, V)
     if sym is not None and sym.axis is not None:
         twist = np.r_[sym.axis, np.cross(sym.offset, sym.axis)]
-        L = free_direction_removed(L, adjoint(ap.T_o2c[1:]) @ twist)
+        L = free_direction_removed(L, adjoint(ap.T_o2c[1:]) @ twist, FREE_FLOOR)
     i, j = ap.frame_index[:-1], ap.frame_index[1:]
     pa, pb = np.searchsorted(frames, i), np.searchsorted(frames, j)
     return MotionEdges(i, j, pa, pb, T_abs[pa] @ inv_T(T_abs[pb]), L)
