@@ -311,6 +311,19 @@ absolute:
     color_weight: 0.001
     reinit_fitness: 0.5
     reinit_rmse_factor: 1.2
+  depth_check:                # veto estimates whose posed model contradicts the depth and mask (docs/absolute.md)
+    enabled: true
+    n_points: 400
+    seed: 0
+    tol_m: 0.01
+    zbuffer_points: 6000
+    zbuffer_cell_px: 4
+    min_support: 30
+    z_threshold: 4.0
+    floor: 0.35
+    weak_z: 2.0               # hysteresis: consecutive frames next to a vetoed one go too above this ...
+    weak_floor: 0.25          # ... and this
+    max_median: 0.5           # above: the model is not in the poses' object frame; veto nothing and say so
 
 relative:
   # built-in CPU tracker (pyramidal Lucas-Kanade, forward-backward check), docs/relative.md

@@ -132,16 +132,23 @@ def evaluate(session: Path, inp: Path, fused_dir: Path, res) -> dict:
     }
 
 
-def resmooth(inp: Path, params) -> None:
-    """Re-run the smoother on the stored raw estimates with the current library (the smooth stage's work)."""
+def resmooth(session: Path, inp: Path, params) -> None:
+    """Re-run the depth check and the smoother on the stored raw estimates with the current library (the smooth stage's work)."""
+    from dynopets.absolute.depthcheck import session_consistency
     from dynopets.absolute.estimates import AbsoluteEstimates
     from dynopets.absolute.outputs import write_result
     from dynopets.absolute.smoother import smooth_estimates
     from dynopets.absolute.symmetry import SymmetryGroup
+    from dynopets.session import Session
 
     est = AbsoluteEstimates.load(inp / "absolute" / "raw.npz")
     sym = SymmetryGroup.from_models_info(inp / "cad" / "model" / "models_info.json")
-    write_result(smooth_estimates(est, params.absolute.smoother, sym), inp / "smooth" / "refined", plot=False)
+    check = None
+    if params.absolute.depth_check.enabled:
+        check = session_consistency(Session(session), est.frame_index, est.T_o2c, est.valid, inp / "cad" / "model" / "model.obj",
+                                    params.absolute.depth_check)
+    res = smooth_estimates(est, params.absolute.smoother, sym, veto=None if check is None else check.veto)
+    write_result(res, inp / "smooth" / "refined", plot=False, depth_check=check)
 
 
 def fuse_one(session: Path, inp: Path, params) -> tuple[dict, float]:
@@ -193,7 +200,7 @@ def main() -> None:
             print(f"{name}: no stored inputs under {inp} (run without --fuse-only first)")
             continue
         if a.resmooth:
-            resmooth(inp, params)
+            resmooth(sess, inp, params)
         ev, dt = fuse_one(sess, inp, params)
         rows.append((name, ev, dt))
         if a.worst:

@@ -93,7 +93,8 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     tracks = run("tracks", trk_f)
     edges_f = edges_stage.submit(store=store, session=session, tracks=tracks, params=P.relative, seed=P.seed)
     raw = run("absolute", raw_f)
-    refined = run("smooth", smooth_stage.submit(store=store, raw=raw, model=model, obj_id=obj.id, params=P.absolute))
+    refined = run("smooth", smooth_stage.submit(store=store, session=session, raw=raw, model=model, obj_id=obj.id,
+                                                  params=P.absolute))
     edges = run("edges", edges_f)
     fused = run("fuse", fuse_stage.submit(store=store, session=session, refined=refined, edges=edges, model=model, obj_id=obj.id,
                                          params=P.fusion))

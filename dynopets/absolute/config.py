@@ -74,9 +74,27 @@ class EstimatorParams(Section):
     reinit_rmse_factor: float = Field(1.2, gt=0, description="... or inlier RMSE exceeds factor x voxel")
 
 
+class DepthCheckParams(Section):
+    """Depth/mask consistency veto of absolute estimates (docs/absolute.md)."""
+
+    enabled: bool = Field(True, description="veto estimates whose posed model contradicts the depth and mask")
+    n_points: int = Field(400, ge=20, description="points sampled on the model surface")
+    seed: int = Field(0, description="seed of the surface sampling")
+    tol_m: float = Field(0.01, gt=0, description="a model point more than this off the measured depth contradicts the pose (m)")
+    zbuffer_points: int = Field(6000, ge=100, description="model vertices in the self-occlusion z-buffer")
+    zbuffer_cell_px: int = Field(4, ge=1, description="z-buffer cell size (RGB pixels)")
+    min_support: int = Field(30, ge=1, description="frames with fewer counted points are not judged")
+    z_threshold: float = Field(4.0, gt=0, description="veto threshold = median + z x 1.4826 x MAD of the judged scores")
+    floor: float = Field(0.35, gt=0, lt=1, description="the threshold is at least this contradicted fraction")
+    weak_z: float = Field(2.0, gt=0, description="frames next to a vetoed one are vetoed above median + weak_z x 1.4826 x MAD")
+    weak_floor: float = Field(0.25, gt=0, lt=1, description="... and above this contradicted fraction")
+    max_median: float = Field(0.5, gt=0, le=1, description="a session median above this means the model is not in the poses' frame: no veto")
+
+
 class AbsoluteParams(Section):
     """Parameters of the absolute stage."""
 
     imports: ImportParams = ImportParams()
     smoother: SmootherParams = SmootherParams()
     estimator: EstimatorParams = EstimatorParams()
+    depth_check: DepthCheckParams = DepthCheckParams()

@@ -10,6 +10,7 @@ Folder layout (written atomically, all or nothing)::
                        cov_cross_gtsam ((N-1) x 6x6, consecutive frames), flag_bits,
                        d2, innovation, turned_deg, gate, iterations
       flags.csv        index,t,flag,flags_all,d2,turned_deg
+      depth_check.csv  index,score,support,median_mm,veto (when the depth check ran)
 
 ``flag`` is one of ``accepted``, ``rejected_outlier``, ``symmetry_remapped``,
 ``no_measurement`` (the fusion stage's input vocabulary, precedence in that
@@ -46,6 +47,7 @@ def summary(res: SmoothResult) -> dict:
         "rejected_outlier": res.count(Flag.REJECTED),
         "symmetry_remapped": res.count(Flag.REMAPPED),
         "no_measurement": res.count(Flag.NO_MEASUREMENT),
+        "depth_vetoed": res.count(Flag.DEPTH_VETO),
         "gate_chi2_6dof": round(float(res.gate), 6),
         "regate_iterations": int(res.iterations),
     }
@@ -89,7 +91,7 @@ def plot_innovations(res: SmoothResult, path: str | os.PathLike) -> Path:
     return path
 
 
-def write_result(res: SmoothResult, out: str | os.PathLike, plot: bool = True) -> Path:
+def write_result(res: SmoothResult, out: str | os.PathLike, plot: bool = True, depth_check=None) -> Path:
     """Write the output folder atomically (see the module docstring).
 
     Parameters
@@ -99,6 +101,9 @@ def write_result(res: SmoothResult, out: str | os.PathLike, plot: bool = True) -
         Folder; replaced if it exists.
     plot : bool
         Also write ``innovations.png``.
+    depth_check : dynopets.absolute.depthcheck.DepthCheck, optional
+        Also write ``depth_check.csv`` (index, score, support, median_mm, veto) and its
+        threshold and veto count in ``summary.json``.
 
     Returns
     -------
@@ -120,7 +125,17 @@ def write_result(res: SmoothResult, out: str | os.PathLike, plot: bool = True) -
             lines.append(f"{res.frame_index[i]},{res.t[i]:.9f},{labels[i]},{flag_names(res.flags[i])},{d2},"
                          f"{res.turned_deg[i]:.3f}")
         (tmp / "flags.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
-        (tmp / "summary.json").write_text(json.dumps(summary(res), indent=2) + "\n", encoding="utf-8")
+        doc = summary(res)
+        if depth_check is not None:
+            rows = ["index,score,support,median_mm,veto"]
+            for i in range(len(res.t)):
+                sc, md = depth_check.score[i], depth_check.median_mm[i]
+                rows.append(f"{res.frame_index[i]},{'' if not np.isfinite(sc) else f'{sc:.4f}'},{int(depth_check.support[i])},"
+                            f"{'' if not np.isfinite(md) else f'{md:.2f}'},{int(depth_check.veto[i])}")
+            (tmp / "depth_check.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+            doc["depth_check"] = {"threshold": round(float(depth_check.threshold), 4), "vetoed": int(depth_check.veto.sum()),
+                                  "judged": int(np.isfinite(depth_check.score).sum()), "note": depth_check.note}
+        (tmp / "summary.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         if plot:
             plot_innovations(res, tmp / "innovations.png")
     return out

@@ -40,6 +40,7 @@ class Flag(IntFlag):
     REJECTED = 2
     REMAPPED = 4
     NO_MEASUREMENT = 8
+    DEPTH_VETO = 16
 
 
 def flag_names(f: int) -> str:
@@ -214,7 +215,8 @@ def motion_covariance(T_o2c: Array, cov: Array, cross: Array) -> Array:
 
 
 def smooth_estimates(
-    est: AbsoluteEstimates, p: SmootherParams, sym: SymmetryGroup | None = None, progress: bool = False
+    est: AbsoluteEstimates, p: SmootherParams, sym: SymmetryGroup | None = None, progress: bool = False,
+    veto: NDArray[np.bool_] | None = None,
 ) -> SmoothResult:
     """Outlier-gated, symmetry-aware EKF + RTS smoothing of absolute estimates.
 
@@ -227,6 +229,9 @@ def smooth_estimates(
         The object's symmetry group (BOP models_info); None = asymmetric.
     progress : bool
         Unused (the smoother takes well under a second); kept for the CLI contract.
+    veto : ndarray of bool, shape (N,), optional
+        Measurements never to use (the depth check, :mod:`dynopets.absolute.depthcheck`):
+        flagged ``rejected`` and ``depth-veto``; the trajectory is interpolated through them.
 
     Returns
     -------
@@ -242,11 +247,13 @@ def smooth_estimates(
         raise AbsoluteError(f"estimates ({est.source}): no frame has an estimate; nothing to smooth")
     sym = sym if sym is not None else SymmetryGroup()
     t, Tz, valid = est.t, est.T_o2c, est.valid
+    vetoed = np.zeros(len(t), bool) if veto is None else (np.asarray(veto, bool) & valid)
+    usable = valid & ~vetoed
     Rm = measurement_cov(est.score, p)
     nm = noise_model(p)
     gate = float(chi2.ppf(p.gate_prob, 6))
     segs = build_segments(
-        t, Tz, Rm, valid, nm, p.init_sigma_w, p.init_sigma_v,
+        t, Tz, Rm, usable, nm, p.init_sigma_w, p.init_sigma_v,
         float(chi2.ppf(p.segment_gate_prob, 6)), p.max_open_segments, p.segment_max_gap_s, sym,
     )
     rows = chain_segments(segs, t, Tz, Rm, nm, p.init_sigma_w, p.init_sigma_v,
@@ -282,7 +289,7 @@ def smooth_estimates(
             better = d2f < d2[far]
             idx = np.flatnonzero(far)[better]
             Tm[idx], turned[idx], y[idx], d2[idx] = Tf[better], tf[better], yf[better], d2f[better]
-        new = valid & (d2 <= gate)
+        new = usable & (d2 <= gate)
         if np.array_equal(new, used) or it >= p.regate_iters:
             break
         used, it = new, it + 1
@@ -291,6 +298,7 @@ def smooth_estimates(
     flags[used] |= Flag.ACCEPTED
     flags[valid & ~used] |= Flag.REJECTED
     flags[valid & (turned > p.symmetry_flag_deg)] |= Flag.REMAPPED
+    flags[vetoed] |= Flag.DEPTH_VETO
     return SmoothResult(
         frame_index=est.frame_index, t=t, T_raw=Tz, T_refined=Ts, velocity=velocities_of(Xs), cov=Ps,
         cov_pose_gtsam=_gtsam_cov(Ts, Ps), cov_cross_gtsam=_gtsam_cross(Ts, Pc), flags=flags, d2=d2, innovation=y, turned_deg=turned,

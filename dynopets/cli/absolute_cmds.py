@@ -89,6 +89,8 @@ def register(app: typer.Typer) -> None:
         obj_id: Optional[int] = typer.Option(None, "--obj-id", help="object id in --symmetry"),
         rrd: Optional[Path] = typer.Option(None, "--rrd", help="also write a rerun recording of the innovations"),
         plot: bool = typer.Option(True, "--plot/--no-plot", help="write innovations.png"),
+        session: Optional[Path] = typer.Option(None, "--session", help="session folder: with --model, veto estimates whose posed model contradicts its depth and masks"),
+        model: Optional[Path] = typer.Option(None, "--model", help="canonical mesh in the estimates' object frame (for the depth check)"),
         params: Optional[Path] = PARAMS_OPTION,
     ) -> None:
         """Smooth estimates with the outlier-gated, symmetry-aware SE(3) EKF + RTS smoother."""
@@ -98,14 +100,24 @@ def register(app: typer.Typer) -> None:
         from dynopets.absolute.smoother import smooth_estimates
         from dynopets.absolute.symmetry import SymmetryGroup
 
-        p = get_params(params).absolute.smoother
-        sym = None
+        P = get_params(params).absolute
+        sym = check = None
         if symmetry is not None:
             if obj_id is None:
                 raise AbsoluteError("--symmetry needs --obj-id (the object's key in models_info.json)")
             sym = SymmetryGroup.from_models_info(symmetry, obj_id)
-        res = smooth_estimates(AbsoluteEstimates.load(estimates), p, sym, progress=True)
-        write_result(res, out, plot=plot)
+        est = AbsoluteEstimates.load(estimates)
+        if (session is None) != (model is None):
+            raise AbsoluteError("the depth check needs both --session and --model")
+        if session is not None and P.depth_check.enabled:
+            from dynopets.absolute.depthcheck import session_consistency
+            from dynopets.session import Session
+
+            check = session_consistency(Session(session), est.frame_index, est.T_o2c, est.valid, model, P.depth_check, progress=True)
+            if check.note:
+                console.print(f"[yellow]note:[/] {check.note}", highlight=False)
+        res = smooth_estimates(est, P.smoother, sym, progress=True, veto=None if check is None else check.veto)
+        write_result(res, out, plot=plot, depth_check=check)
         if rrd is not None:
             from dynopets.viz.absolute import log_smoothing
 
@@ -114,5 +126,5 @@ def register(app: typer.Typer) -> None:
         s = summary(res)
         console.print(
             f"{s['accepted']} accepted, {s['rejected_outlier']} rejected as outliers, {s['symmetry_remapped']} "
-            f"symmetry-remapped, {s['no_measurement']} without measurement -> {out}"
+            f"symmetry-remapped, {s['no_measurement']} without measurement, {s['depth_vetoed']} vetoed by the depth check -> {out}"
         )
