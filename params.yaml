@@ -311,6 +311,19 @@ absolute:
     color_weight: 0.001
     reinit_fitness: 0.5
     reinit_rmse_factor: 1.2
+  depth_check:                # veto estimates whose posed model contradicts the depth and mask (docs/absolute.md)
+    enabled: true
+    n_points: 400
+    seed: 0
+    tol_m: 0.01
+    zbuffer_points: 6000
+    zbuffer_cell_px: 4
+    min_support: 30
+    z_threshold: 4.0
+    floor: 0.35
+    weak_z: 2.0               # hysteresis: consecutive frames next to a vetoed one go too above this ...
+    weak_floor: 0.25          # ... and this
+    max_median: 0.5           # above: the model is not in the poses' object frame; veto nothing and say so
 
 relative:
   # built-in CPU tracker (pyramidal Lucas-Kanade, forward-backward check), docs/relative.md
@@ -383,11 +396,15 @@ fusion:
     outlier_information: 100.0
     flag_level: {accepted: reliable, symmetry_remapped: reliable, rejected_outlier: unreliable, no_measurement: outlier}  # rejected: refined = smoother's interpolation
     rejected_smoother_information: true  # rejected frames: information from the smoother's own covariance (clipped)
+    motion_edges: true        # the smoother's frame-to-frame motion as between-factors (RTS cross-covariance information)
+    motion_information_scale: 1.0
+    symmetry_align: true      # continuous symmetry: rotate the priors about the axis into the relative edges' angle
+    symmetry_huber_deg: 2.0
     prior_frame: object       # object: about the object origin | camera: GTSAM node tangent of T_c2o
     robust_kernel: none       # none | huber | cauchy (absolute priors)
     robust_k: 3.0
-    relative_robust_kernel: none
-    relative_robust_k: 3.0
+    relative_robust_kernel: cauchy   # wrong edges with few tracks (hand occlusion) claim high information; see docs/fusion.md
+    relative_robust_k: 5.0          # whitened units of a 6-dof factor (typical norm sqrt(6) = 2.45; chi2_6(0.999) = 4.74^2)
   lm:
     max_iterations: 100
     relative_error_tol: 1.0e-10

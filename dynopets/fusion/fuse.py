@@ -22,6 +22,7 @@ from dynopets.fusion.graph import (
 )
 from dynopets.fusion.inputs import AbsolutePoses
 from dynopets.fusion.overrides import LoadedOverrides, resolve_overrides
+from dynopets.fusion.motion import motion_edges
 from dynopets.fusion.symmetry import align_to_edges
 from dynopets.fusion.reliability import (
     Scores, Thresholds, chain_sigmas, decide, measure, project_abs, reason_text, relative_only, update_thresholds,
@@ -251,6 +252,21 @@ def fuse(
     keep = np.ones(len(ei), bool) if not edges_rejected else keep
     ei, ej, Z, L = (a[keep] for a in all_edges)
     check_constrained(frames, lam_now() > 0, ei, ej)
+    mot = motion_edges(abs_poses, frames, T_abs, sym, gp.motion_information_scale) if gp.motion_edges else None
+    if gp.motion_edges and mot is None:
+        notes.append("motion edges off: the absolute input has no smoother cross-covariances (refined.npz cov_cross_gtsam)")
+
+    def graph_now(node_info: NDArray[np.float64], lam: NDArray[np.float64]):
+        """The factor graph of the current levels: priors, relative edges, motion edges between reliable priors."""
+        if mot is None:
+            return build_graph(frames, X_abs, node_info, lam > 0, ei, ej, Z, L, gp)
+        # a reliable prior, or a frame only the smoother judged (it rejected the measurement, or had none, so its
+        # refined pose and motion there are the motion model's interpolation, not a wrong measurement followed)
+        rel = np.array([lv == "reliable" or src == "smoother" for lv, src in zip(level, source)])
+        m = rel[mot.pa] & rel[mot.pb]
+        return build_graph(frames, X_abs, node_info, lam > 0, np.r_[ei, mot.i[m]], np.r_[ej, mot.j[m]],
+                           np.concatenate([Z, mot.Z[m]]), np.concatenate([L, mot.info[m]]), gp)
+
     X_abs = inv_T(T_abs)
     X = initial_values(frames, X_abs, has_abs, ei, ej, Z)
     if rp.enabled:
@@ -274,7 +290,7 @@ def fuse(
             lam = lam_now()
             node_info = prior_information(T_abs, lam, gp.prior_frame)
             if dirty:
-                g = build_graph(frames, X_abs, node_info, lam > 0, ei, ej, Z, L, gp)
+                g = graph_now(node_info, lam)
                 res = solve(g, frames, X, params.lm)
                 X = res.X
             trusted = np.array([lv == "reliable" for lv in level]) & has_abs
@@ -282,6 +298,9 @@ def fuse(
             rinfo = {"round": rnd, "solved": dirty, "lm_iterations": res.iterations, "initial_error": res.initial_error,
                      "final_error": res.final_error, "n_reliable": int(trusted.sum()), "n_new_decisions": 0}
             rounds.append(rinfo)
+            if dirty and rnd == 1 and res.iterations == 0 and res.initial_error > 1e-9:
+                notes.append(f"Levenberg-Marquardt made no step from the initial error {res.initial_error:.4g}: GTSAM found "
+                             "the linearised system indeterminate or ill-conditioned; the fused poses are the initial values")
             if bar is not None:
                 bar.advance(task)
             if not rp.enabled:
@@ -322,7 +341,7 @@ def fuse(
         if not converged:  # the last round changed weights: solve once more so the output matches them
             lam = lam_now()
             node_info = prior_information(T_abs, lam, gp.prior_frame)
-            g = build_graph(frames, X_abs, node_info, lam > 0, ei, ej, Z, L, gp)
+            g = graph_now(node_info, lam)
             res = solve(g, frames, X, params.lm)
             X = res.X
             trusted = np.array([lv == "reliable" for lv in level]) & has_abs
