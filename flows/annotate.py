@@ -108,20 +108,27 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
         calibration = run("handeye", handeye_stage.submit(store=store, calib_session=Path(calibration_session).resolve(), params=P.calib, seed=P.seed))
     if calibration is not None and meta.mocap is not None:
         sync_f = sync_stage.submit(store=store, session=session, calibration=Path(calibration).resolve(), params=P.calib, seed=P.seed)
-    # submit each dependent as soon as its input is there, whichever of CAD and tracks finishes first
+    # event-driven until fusion: each stage is submitted as soon as its inputs are there
+    # (e.g. edges right after the tracks, while CAD -> absolute -> smooth is still running)
+    futs = {"cad": cad_f, "tracks": trk_f}
+    if raw_f is not None:
+        futs["absolute"] = raw_f
+    done: dict[str, Path] = {}
     t0 = time.perf_counter()
-    for f in as_completed([cad_f, trk_f]):
-        if f is cad_f:
-            model = record("cad", f, t0)
-            if raw_f is None:
-                raw_f = absolute_stage.submit(store=store, session=session, source=abs_src, model=model, params=P.absolute)
-        else:
-            tracks = record("tracks", f, t0)
-            edges_f = edges_stage.submit(store=store, session=session, tracks=tracks, params=P.relative, seed=P.seed)
-    raw = run("absolute", raw_f)
-    refined = run("smooth", smooth_stage.submit(store=store, session=session, raw=raw, model=model, obj_id=obj.id,
-                                                  params=P.absolute))
-    edges = run("edges", edges_f)
+    while futs:
+        f = next(as_completed(list(futs.values())))
+        name = next(k for k, v in futs.items() if v is f)
+        del futs[name]
+        done[name] = record(name, f, t0)  # waited: since the previous stage of this loop finished
+        t0 = time.perf_counter()
+        if name == "cad" and abs_src == "builtin":
+            futs["absolute"] = absolute_stage.submit(store=store, session=session, source=abs_src, model=done["cad"], params=P.absolute)
+        if name == "tracks":
+            futs["edges"] = edges_stage.submit(store=store, session=session, tracks=done["tracks"], params=P.relative, seed=P.seed)
+        if name in ("cad", "absolute") and "cad" in done and "absolute" in done:
+            futs["smooth"] = smooth_stage.submit(store=store, session=session, raw=done["absolute"], model=done["cad"], obj_id=obj.id,
+                                                 params=P.absolute)
+    model, raw, refined, edges = done["cad"], done["absolute"], done["smooth"], done["edges"]
     fused = run("fuse", fuse_stage.submit(store=store, session=session, refined=refined, edges=edges, model=model, obj_id=obj.id,
                                          params=P.fusion))
     diag_f = diagnostics_stage.submit(store=store, session=session, raw=raw, refined=refined, edges=edges, fused=fused,
