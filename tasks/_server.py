@@ -48,6 +48,8 @@ from pathlib import Path
 
 _unmigrated: set[Path] = set()  # fresh home databases this process found without a template
 _server: dict = {}  # the early-started server: proc, url, log, db
+_SERVICES_OFF = ("SCHEDULER", "LATE_RUNS", "FOREMAN", "CANCELLATION_CLEANUP", "PAUSE_EXPIRATIONS", "REPOSSESSOR",
+                 "CLEANUP_RECONCILER")
 
 
 def _home_db() -> Path | None:
@@ -131,9 +133,10 @@ def _die_with_parent() -> None:  # pragma: no cover  (runs in the child between 
 def _launch() -> None:
     port = _free_port()
     url = f"http://127.0.0.1:{port}/api"
-    env = dict(os.environ, PREFECT_SERVER_UI_ENABLED="false", PREFECT_SERVER_ANALYTICS_ENABLED="false",
-               # what Prefect's ephemeral server leaves off too: nothing here is scheduled or deployed
-               PREFECT_SERVER_SERVICES_SCHEDULER_ENABLED="false", PREFECT_SERVER_SERVICES_LATE_RUNS_ENABLED="false")
+    env = dict(os.environ, PREFECT_SERVER_UI_ENABLED="false", PREFECT_SERVER_ANALYTICS_ENABLED="false")
+    # the services Prefect's ephemeral server does not run either (nothing here is scheduled, deployed,
+    # paused or run by workers); it keeps the event, task-run-recorder, trigger and log services
+    env.update({f"PREFECT_SERVER_SERVICES_{name}_ENABLED": "false" for name in _SERVICES_OFF})
     log = Path(os.environ["PREFECT_HOME"]) / "server.log"
     with open(log, "ab") as fh:
         proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1", "--port", str(port)],
@@ -145,6 +148,15 @@ def _launch() -> None:
 def _stop() -> None:
     proc = _server.get("proc")
     if proc is not None and proc.poll() is None:
+        try:  # the server's own CPU time, for the record (docs/flow.md)
+            import psutil
+
+            t = psutil.Process(proc.pid).cpu_times()
+            with open(_server["log"], "a") as fh:
+                fh.write(f"dynopets: server CPU user {t.user:.2f} s, system {t.system:.2f} s, "
+                         f"alive {time.monotonic() - _server['started']:.1f} s\n")
+        except Exception:  # noqa: BLE001
+            pass
         proc.terminate()
         try:
             proc.wait(timeout=10)
