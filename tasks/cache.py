@@ -37,17 +37,37 @@ TIMING = ".timing.json"  # compute time of the run that built the folder (hidden
 _DIGESTS: dict[tuple[str, int, int], str] = {}
 
 
-def digest_file(p: Path) -> str:
-    """sha256 of a file's contents, memoised on (path, mtime, size)."""
-    st = p.stat()
-    k = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+def _digest_stat(path: str, st: os.stat_result) -> str:
+    """sha256 of the file at ``path`` (absolute), memoised on (path, mtime, size)."""
+    k = (path, st.st_mtime_ns, st.st_size)
     if k not in _DIGESTS:
         h = hashlib.sha256()
-        with open(p, "rb") as fh:
+        with open(path, "rb") as fh:
             for chunk in iter(lambda: fh.read(1 << 20), b""):
                 h.update(chunk)
         _DIGESTS[k] = h.hexdigest()
     return _DIGESTS[k]
+
+
+def digest_file(p: Path) -> str:
+    """sha256 of a file's contents, memoised on (path, mtime, size)."""
+    return _digest_stat(str(Path(p).resolve()), Path(p).stat())
+
+
+def _walk_files(root: str, rel: tuple[str, ...], out: list) -> None:
+    """Non-hidden files under ``root`` as ``Path.rglob`` finds them: ``(rel parts, abs path, stat)``.
+
+    Like ``rglob``, symlinked directories are not entered; symlinked files count.
+    """
+    with os.scandir(root) as it:
+        for e in it:
+            if e.name.startswith("."):
+                continue
+            if e.is_dir():
+                if not e.is_symlink():
+                    _walk_files(e.path, (*rel, e.name), out)
+            elif e.is_file():
+                out.append(((*rel, e.name), e.path, e.stat()))
 
 
 def digest_path(p: str | os.PathLike) -> str:
@@ -55,7 +75,10 @@ def digest_path(p: str | os.PathLike) -> str:
 
     A completed stage folder is identified by its own key (cheap, and
     equivalent because stage outputs are deterministic in their key).
-    Hidden files are ignored except the completion marker.
+    Hidden files are ignored except the completion marker. Files are visited
+    in the order of their relative path's parts (``Path`` ordering) with one
+    ``scandir`` walk; each file's hash is memoised on (path, mtime, size), so
+    hashing a session again (every stage that reads it) costs one directory walk.
     """
     p = Path(p)
     if not p.exists():
@@ -65,10 +88,13 @@ def digest_path(p: str | os.PathLike) -> str:
     marker = p / COMPLETE
     if marker.exists():
         return "stage:" + marker.read_text().strip()
+    files: list = []
+    _walk_files(str(p.resolve()), (), files)
+    files.sort(key=lambda f: f[0])
     h = hashlib.sha256()
-    for f in sorted(x for x in p.rglob("*") if x.is_file() and not any(part.startswith(".") for part in x.relative_to(p).parts)):
-        h.update(str(f.relative_to(p)).encode())
-        h.update(digest_file(f).encode())
+    for parts, path, st in files:
+        h.update("/".join(parts).encode())
+        h.update(_digest_stat(path, st).encode())
     return h.hexdigest()
 
 

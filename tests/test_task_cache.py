@@ -92,3 +92,40 @@ def test_failed_stage_leaves_nothing(stages, tmp_path):
         boom.stage_fn  # plain function exists
         boom.fn(store=root / "store", x=1)
     assert not (root / "store" / "t_fail").exists() or not any((root / "store" / "t_fail").iterdir())
+
+
+def _reference_digest(p: Path) -> str:
+    """The folder digest written the obvious way (Path.rglob, sorted Paths), to check the fast walk against."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in sorted(x for x in p.rglob("*") if x.is_file() and not any(part.startswith(".") for part in x.relative_to(p).parts)):
+        h.update(str(f.relative_to(p)).encode())
+        h.update(hashlib.sha256(f.read_bytes()).hexdigest().encode())
+    return h.hexdigest()
+
+
+def test_folder_digest_matches_reference_walk_and_sees_every_change(tmp_path):
+    from tasks.cache import digest_path
+
+    root = tmp_path / "sess"
+    files = {"a/b": "1", "a-c": "2", "a/b2/c.txt": "3", "z.bin": "4", "A": "5", ".hidden/x": "6", "d/.h": "7", "d/e": "8"}
+    for rel, text in files.items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(text)
+    (root / "linkdir").symlink_to(root / "a", target_is_directory=True)  # rglob does not enter it
+    (root / "linkfile").symlink_to(root / "z.bin")  # but counts a symlinked file
+    d0 = digest_path(root)
+    assert d0 == _reference_digest(root)
+    # hidden files do not count; any visible content, name or new file does
+    (root / ".hidden" / "x").write_text("changed")
+    assert digest_path(root) == d0
+    (root / "a" / "b2" / "c.txt").write_text("33")
+    d1 = digest_path(root)
+    assert d1 != d0 and d1 == _reference_digest(root)
+    (root / "a-c").rename(root / "a-d")
+    d2 = digest_path(root)
+    assert d2 != d1 and d2 == _reference_digest(root)
+    (root / "new").write_text("")
+    assert digest_path(root) not in (d0, d1, d2)
+    assert digest_path(root) == _reference_digest(root)
