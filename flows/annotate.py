@@ -142,6 +142,23 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     return export_artifacts(dest, session, stages, timing, params_digest(P_results))
 
 
+def _warm_up(session: Path) -> list:
+    """Work the run does anyway, to do while the local Prefect server boots (this thread idles then).
+
+    Hashing the session for the stage keys (memoised for every stage) and importing the stages'
+    heavier libraries, in the order the critical path needs them. Without it the first stage
+    hashes the session while CAD competes for the GIL, and later stages import on the critical path.
+    """
+    import importlib
+
+    from tasks.cache import digest_path
+
+    mods = ["dynopets.session.check", "dynopets.relative.build", "dynopets.relative.parallel", "dynopets.fusion.run",
+            "dynopets.viz.annotate_log", "imageio.v2", "dynopets.absolute.smoother", "dynopets.absolute.outputs",
+            "dynopets.cad.canonicalize"]
+    return [lambda: digest_path(session)] + [lambda m=m: importlib.import_module(m) for m in mods]
+
+
 def run_annotate(session: Path, out: Path | None = None, params_file: Path | None = None, calibration: Path | None = None,
                  calibration_session: Path | None = None) -> Path:
     """:func:`annotate_session` on a task runner of ``flow.task_threads`` threads (the CLI's entry point).
@@ -151,7 +168,7 @@ def run_annotate(session: Path, out: Path | None = None, params_file: Path | Non
     from tasks import _server
 
     P = load_params(params_file)
-    _server.wait()
+    _server.wait(while_waiting=_warm_up(Path(session).resolve()))
     fl = annotate_session.with_options(task_runner=ThreadPoolTaskRunner(max_workers=P.flow.task_threads))
     return fl(session=session, out=out, params_file=params_file, calibration=calibration, calibration_session=calibration_session)
 

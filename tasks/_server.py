@@ -42,6 +42,7 @@ import sys
 import time
 import urllib.request
 import uuid
+from collections.abc import Callable, Iterable
 from contextlib import closing
 from importlib.metadata import version
 from pathlib import Path
@@ -186,8 +187,12 @@ def start_early() -> bool:
     return True
 
 
-def wait() -> None:
+def wait(while_waiting: Iterable[Callable[[], object]] = ()) -> None:
     """Block until the server of :func:`start_early` is healthy (no-op if none was started).
+
+    ``while_waiting``: steps run one by one between health polls, only as long as the server is
+    not up yet (work the run needs anyway, done while this process would otherwise idle); the
+    remaining ones are skipped.
 
     Raises
     ------
@@ -200,7 +205,11 @@ def wait() -> None:
     timeout = float(os.environ.get("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "180"))
     proc = _server["proc"]
     direct = urllib.request.build_opener(urllib.request.ProxyHandler({}))  # 127.0.0.1: never through a proxy
+    steps = iter(while_waiting)
     while proc.poll() is None:  # (Prefect already read the URL: a server that exited is not relaunched elsewhere)
+        step = next(steps, None)
+        if step is not None:
+            step()
         try:
             with direct.open(f"{_server['url']}/health", timeout=2) as r:
                 if r.status == 200:
@@ -211,7 +220,8 @@ def wait() -> None:
             pass
         if time.monotonic() - _server["started"] > timeout:
             break
-        time.sleep(0.05)
+        if step is None:
+            time.sleep(0.05)
     tail = "\n".join(_server["log"].read_text(errors="replace").splitlines()[-15:])
     raise RuntimeError(f"the local Prefect API server ({_server['url']}) did not start (exit code {proc.poll()}); "
                        f"its log {_server['log']} ends with:\n{tail}")

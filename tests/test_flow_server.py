@@ -30,7 +30,15 @@ def plus(x):
 def probe():
     return plus.submit(1).result()
 
-_server.wait()
+calls = []
+
+def steps():  # endless: wait() must stop running them once the server answers
+    import time
+    while True:
+        yield lambda: (calls.append(1), time.sleep(0.01))
+
+_server.wait(while_waiting=steps())
+assert calls, "work while waiting was not run"
 print("PID", _server._server["proc"].pid, "URL", os.environ["PREFECT_API_URL"], flush=True)
 assert probe() == 2
 if len(sys.argv) > 1:
