@@ -11,12 +11,12 @@ import pytest
 from dynopets.session.prefetch import prefetched
 
 
-@pytest.mark.parametrize("ahead", [0, 1, 4])
-def test_same_values_in_order_as_plain_loop(ahead):
+@pytest.mark.parametrize("ahead,workers", [(0, 1), (1, 1), (4, 1), (4, 2), (1, 3)])
+def test_same_values_in_order_as_plain_loop(ahead, workers):
     rng = np.random.default_rng(3)
     data = [rng.random(5) for _ in range(23)]
     idx = [5, 0, 22, 7, 7, 1]
-    got = list(prefetched(lambda i: data[i] * 2, idx, ahead=ahead))
+    got = list(prefetched(lambda i: data[i] * 2, idx, ahead=ahead, workers=workers))
     assert [i for i, _ in got] == idx
     for i, v in got:
         np.testing.assert_array_equal(v, data[i] * 2)

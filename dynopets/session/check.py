@@ -1,7 +1,8 @@
 """``dynopets check``: validate a session end to end, one frame at a time.
 
 Every defect is reported with the file, the frame and what to do about it.
-Images are decoded one at a time, so memory does not grow with session length.
+Images are decoded a few frames ahead on two threads and only their sizes and
+pixel counts are kept, so memory does not grow with session length.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from dynopets.session.config import CheckParams
 from dynopets.session.loader import FRAMES_CSV, Session, SessionError
+from dynopets.session.prefetch import prefetched
 
 
 @dataclass
@@ -119,45 +121,52 @@ def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: b
         bar = Progress(transient=True)
         bar.start()
         task = bar.add_task(f"checking {s.n_frames} frames", total=s.n_frames)
+    has_masks = s.meta.masks is not None
+
+    def facts(i: int) -> tuple:
+        """Decode frame ``i`` (on a worker thread) and keep only what the checks need, or the SessionError."""
+        def get(read, fact):
+            try:
+                return fact(read(i))
+            except SessionError as e:
+                return e
+
+        return (get(s.rgb, lambda a: a.shape[:2]), get(s.depth_raw, lambda a: (a.shape, bool(a.any()))),
+                get(s.mask, lambda a: (a.shape, int(a.sum()))) if has_masks else None)
+
     try:
-        for i in it:
+        # two threads decode (OpenCV releases the GIL); messages are composed here, in frame order
+        for i, (rgb, dep, msk) in prefetched(facts, it, ahead=8, workers=2):
             fid = s.frame_ids[i]
-            try:
-                rgb = s.rgb(i)
-                if rgb.shape[:2] != want_rgb:
+            if isinstance(rgb, SessionError):
+                rep.errors.append(str(rgb))
+            elif rgb != want_rgb:
+                rep.errors.append(
+                    f"{s.rgb_path(i)}: frame {fid}: RGB size {rgb[1]}x{rgb[0]} does not match "
+                    f"sensor.rgb {want_rgb[1]}x{want_rgb[0]} in session.yaml"
+                )
+            if isinstance(dep, SessionError):
+                rep.errors.append(str(dep))
+            elif dep[0] != want_d:
+                rep.errors.append(
+                    f"{s.depth_path(i)}: frame {fid}: depth size {dep[0][1]}x{dep[0][0]} does not match "
+                    f"sensor.depth {want_d[1]}x{want_d[0]} in session.yaml"
+                )
+            elif not dep[1]:
+                rep.warnings.append(f"{s.depth_path(i)}: frame {fid}: depth image has no valid pixel")
+            if has_masks:
+                if isinstance(msk, SessionError):
+                    rep.errors.append(str(msk))
+                elif msk[0] != want_rgb:
+                    rep.errors.append(f"{s.mask_path(i)}: frame {fid}: mask size {msk[0][::-1]} does not match the RGB size")
+                elif msk[1] < params.min_mask_pixels and "empty" in flagged.get(fid, ()):
+                    rep.warnings.append(f"{s.mask_path(i)}: frame {fid}: mask is empty (flagged in masks/flags.json; "
+                                        "downstream stages treat the frame as unreliable)")
+                elif msk[1] < params.min_mask_pixels:
                     rep.errors.append(
-                        f"{s.rgb_path(i)}: frame {fid}: RGB size {rgb.shape[1]}x{rgb.shape[0]} does not match "
-                        f"sensor.rgb {want_rgb[1]}x{want_rgb[0]} in session.yaml"
+                        f"{s.mask_path(i)}: frame {fid}: mask is empty; re-run segmentation for this frame "
+                        "or re-import masks (`dynopets import-masks`), which flags such frames"
                     )
-            except SessionError as e:
-                rep.errors.append(str(e))
-            try:
-                d = s.depth_raw(i)
-                if d.shape != want_d:
-                    rep.errors.append(
-                        f"{s.depth_path(i)}: frame {fid}: depth size {d.shape[1]}x{d.shape[0]} does not match "
-                        f"sensor.depth {want_d[1]}x{want_d[0]} in session.yaml"
-                    )
-                elif not d.any():
-                    rep.warnings.append(f"{s.depth_path(i)}: frame {fid}: depth image has no valid pixel")
-            except SessionError as e:
-                rep.errors.append(str(e))
-            if s.meta.masks is not None:
-                try:
-                    m = s.mask(i)
-                    assert m is not None
-                    if m.shape != want_rgb:
-                        rep.errors.append(f"{s.mask_path(i)}: frame {fid}: mask size {m.shape[::-1]} does not match the RGB size")
-                    elif int(m.sum()) < params.min_mask_pixels and "empty" in flagged.get(fid, ()):
-                        rep.warnings.append(f"{s.mask_path(i)}: frame {fid}: mask is empty (flagged in masks/flags.json; "
-                                            "downstream stages treat the frame as unreliable)")
-                    elif int(m.sum()) < params.min_mask_pixels:
-                        rep.errors.append(
-                            f"{s.mask_path(i)}: frame {fid}: mask is empty; re-run segmentation for this frame "
-                            "or re-import masks (`dynopets import-masks`), which flags such frames"
-                        )
-                except SessionError as e:
-                    rep.errors.append(str(e))
             if bar is not None:
                 bar.advance(task)
     finally:

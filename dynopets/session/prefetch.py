@@ -16,8 +16,8 @@ from typing import TypeVar
 T = TypeVar("T")
 
 
-def prefetched(fn: Callable[[int], T], indices: Iterable[int], ahead: int = 4) -> Iterator[tuple[int, T]]:
-    """Yield ``(i, fn(i))`` for each index, computing up to ``ahead`` results in advance on one thread.
+def prefetched(fn: Callable[[int], T], indices: Iterable[int], ahead: int = 4, workers: int = 1) -> Iterator[tuple[int, T]]:
+    """Yield ``(i, fn(i))`` for each index, computing up to ``ahead`` results in advance on ``workers`` threads.
 
     Parameters
     ----------
@@ -27,6 +27,8 @@ def prefetched(fn: Callable[[int], T], indices: Iterable[int], ahead: int = 4) -
         Frame indices, in the order wanted.
     ahead : int
         Results computed in advance (bounds the memory: ``ahead`` frames). 0: no thread.
+    workers : int
+        Threads computing them (2: decode two frames at once while the caller works).
 
     Yields
     ------
@@ -40,7 +42,7 @@ def prefetched(fn: Callable[[int], T], indices: Iterable[int], ahead: int = 4) -
         return
     it = iter(indices)
     pending: deque[tuple[int, Future[T]]] = deque()
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch") as ex:
+    with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="prefetch") as ex:
         try:
             for i in it:
                 pending.append((i, ex.submit(fn, i)))
