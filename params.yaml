@@ -256,6 +256,10 @@ calib:
     ransac_iters: 300
     inlier_m: 0.02
     min_inliers: 25
+    refine_pnp: true
+    reproj_iters: 3
+    reproj_sigmas: 3.0
+    reproj_min_px: 0.5
 
 absolute:
   imports:

@@ -174,7 +174,41 @@ def relative_pose(fi: FrameFeatures, fj: FrameFeatures, K: NDArray, p: VOParams,
     R1, t1 = kabsch(Pj[inl], Pi[inl])
     if not p.refine_pnp:
         return make_T(R1, t1), n
+    P3, uv = Pj[inl].astype(np.float64), fi.uv[ia][inl].astype(np.float64)
+    Kf = np.asarray(K, float)
     rvec, _ = cv2.Rodrigues(R1)
-    rvec, tvec = cv2.solvePnPRefineLM(Pj[inl].astype(np.float64), fi.uv[ia][inl].astype(np.float64), np.asarray(K, float),
-                                      np.zeros(5), rvec, t1.reshape(3, 1).copy())
+    rvec, tvec = cv2.solvePnPRefineLM(P3, uv, Kf, np.zeros(5), rvec, t1.reshape(3, 1).copy())
+    for _ in range(p.reproj_iters):  # re-select the inliers in pixels: slow movers pass the 3D threshold
+        keep = reprojection_inliers(P3, uv, Kf, rvec, tvec, p)
+        if keep.sum() < p.min_inliers:
+            break
+        rvec, tvec = cv2.solvePnPRefineLM(P3[keep], uv[keep], Kf, np.zeros(5), rvec, tvec)
+        n = int(keep.sum())
     return make_T(cv2.Rodrigues(rvec)[0], tvec.ravel()), n
+
+
+def reprojection_inliers(P: NDArray, uv: NDArray, K: NDArray, rvec: NDArray, tvec: NDArray, p: VOParams) -> NDArray[np.bool_]:
+    """Points whose reprojection error is below ``max(p.reproj_min_px, p.reproj_sigmas * sigma)``.
+
+    ``sigma`` is the robust per-axis pixel noise from the median residual norm (for isotropic
+    Gaussian noise the norm is Rayleigh distributed, median ``1.1774 sigma``).
+
+    Parameters
+    ----------
+    P : ndarray, shape (M, 3)
+        Points of frame j (metres).
+    uv : ndarray, shape (M, 2)
+        Their matched pixels in frame i.
+    K : ndarray, shape (3, 3)
+    rvec, tvec : ndarray, shape (3, 1)
+        Current ``T_j2i``.
+    p : VOParams
+
+    Returns
+    -------
+    keep : ndarray of bool, shape (M,)
+    """
+    pr, _ = cv2.projectPoints(P, rvec, tvec, K, np.zeros(5))
+    r = np.linalg.norm(pr[:, 0] - uv, axis=1)
+    sigma = float(np.median(r)) / 1.1774
+    return r < max(p.reproj_min_px, p.reproj_sigmas * sigma)
