@@ -10,7 +10,9 @@ seed), with the capture's clock offset magnitude set explicitly, then prints:
   ``T_c2m`` error (median / max over valid frames), and the same with the
   ground-truth ``T_c2cb`` (sync isolated);
 - depth registration against ``ground_truth/depth_rgb``: median |error|,
-  false (> 1 cm) and wrong-surface (> max(1 cm, 4 sigma(z))) rates, coverage;
+  false (> 1 cm) and wrong-surface (> max(1 cm, 4 sigma(z))) rates, coverage, and the same
+  figures of the depth sensor's own noise on the same pixels (the floor; the excess over it is
+  what registration adds);
 - optionally (``--drift``) a capture with a large clock drift, estimated.
 
 Offsets are compared at the median frame time (``offset + drift * t``), the
@@ -69,13 +71,22 @@ def tc2m_err(res, gt):
     return np.atleast_1d(er), et, int(v.sum()), len(v)
 
 
-def depth_figures(root: Path, n: int, k_noise: float, p) -> tuple[float, float, float, float, float]:
-    """Median |error|, false %, wrong-surface %, coverage %, and the noise floor: the median |error| that the
-    simulator's depth noise alone (sigma = k z^2, drawn on the same pixels) would give."""
+def depth_figures(root: Path, n: int, k_noise: float, p) -> dict[str, float]:
+    """Registration figures against ``ground_truth/depth_rgb`` and their sensor-noise floors.
+
+    Returns a dict: ``median`` |error| (m), ``false`` % (|error| > ``p.false_error_m``), ``wrong`` %
+    (> max(1 cm, 4 sigma(z))), ``coverage`` % (all over the reference pixels); the floors are the same
+    statistics of the depth camera's own noise on the same pixels (those with a registered value), i.e.
+    of the simulator's sensor model applied to the reference depth: ``floor_median`` (Gaussian noise
+    sigma = k z^2, the figure printed before), ``floor_false`` / ``floor_wrong`` % (that noise plus the
+    sensor's depth quantisation, ``sensor.depth_scale_m``), so ``false - floor_false`` is what registration
+    adds to the 1 cm "false value" rate beyond the sensor's own noise.
+    """
     s = Session(root)
     size = (s.meta.sensor.rgb.height, s.meta.sensor.rgb.width)
-    rng = np.random.default_rng(0)
-    errs, floor, nf, nw, nr, nc = [], [], 0, 0, 0, 0
+    q = float(s.meta.sensor.depth_scale_m)
+    rng, rng_s = np.random.default_rng(0), np.random.default_rng(1)  # floor_median's draws stay those of earlier runs
+    errs, floor, nf, nw, nr, nc, ff, fw = [], [], 0, 0, 0, 0, 0, 0
     for i in np.linspace(0, s.n_frames - 1, n).astype(int):
         g = cv2.imread(str(root / "ground_truth" / "depth_rgb" / f"{int(s.frame_ids[i]):06d}.png"), cv2.IMREAD_UNCHANGED)
         g = g.astype(np.float32) * 1e-4
@@ -84,12 +95,20 @@ def depth_figures(root: Path, n: int, k_noise: float, p) -> tuple[float, float, 
         both = ref & (out > 0)
         e = np.abs(out - g)[both]
         errs.append(e)
-        floor.append(np.abs(rng.normal(0.0, 1.0, int(both.sum())) * k_noise * g[both] ** 2))
+        gb = g[both].astype(np.float64)
+        sig = k_noise * gb**2
+        floor.append(np.abs(rng.normal(0.0, 1.0, int(both.sum())) * sig))
+        # the sensor's own reading of the reference depth: noise, then quantisation (independent draws)
+        ef = np.abs(np.round((gb + rng_s.normal(0.0, 1.0, gb.size) * sig) / q) * q - gb)
+        thr_w = np.maximum(p.false_error_m, 4 * sig)
         nf += int((e > p.false_error_m).sum())
-        nw += int((e > np.maximum(p.false_error_m, 4 * k_noise * g[both] ** 2)).sum())
+        nw += int((e > thr_w).sum())
+        ff += int((ef > p.false_error_m).sum())
+        fw += int((ef > thr_w).sum())
         nr, nc = nr + int(ref.sum()), nc + int(both.sum())
-    return (float(np.median(np.concatenate(errs))), 100 * nf / nr, 100 * nw / nr, 100 * nc / nr,
-            float(np.median(np.concatenate(floor))))
+    return {"median": float(np.median(np.concatenate(errs))), "false": 100 * nf / nr, "wrong": 100 * nw / nr,
+            "coverage": 100 * nc / nr, "floor_median": float(np.median(np.concatenate(floor))),
+            "floor_false": 100 * ff / nr, "floor_wrong": 100 * fw / nr}
 
 
 def main() -> None:
@@ -143,17 +162,21 @@ def main() -> None:
                   f"max {er.max():.3f} deg {et.max() * 1e3:.2f} mm on {nv}/{n} valid; peak ratio {r.quality['peak_ratio']}, "
                   f"rot residual median {r.quality['rotation_residual_deg']['median']:.3f} deg", flush=True)
             row |= {f"sync_{label}_ms": off * 1e3, f"tc2m_{label}_deg": float(np.median(er)), f"tc2m_{label}_mm": float(np.median(et)) * 1e3}
-        med, fal, wrong, cov, floor = depth_figures(cap, a.depth_frames, P.sim.depth_noise_k, cp.registration)
-        print(f"  depth registration: median {med * 1e3:.3f} mm (sensor-noise floor {floor * 1e3:.3f} mm), false {fal:.3f} %, "
-              f"wrong-surface {wrong:.3f} %, coverage {cov:.2f} %", flush=True)
-        row |= {"depth_med_mm": med * 1e3, "depth_false_pct": fal, "depth_wrong_pct": wrong}
+        d = depth_figures(cap, a.depth_frames, P.sim.depth_noise_k, cp.registration)
+        print(f"  depth registration: median {d['median'] * 1e3:.3f} mm (sensor-noise floor {d['floor_median'] * 1e3:.3f} mm), "
+              f"false {d['false']:.3f} %, wrong-surface {d['wrong']:.3f} %, coverage {d['coverage']:.2f} %", flush=True)
+        print(f"  depth over the sensor-noise floor (same pixels): false {d['false']:.3f} % vs sensor's own {d['floor_false']:.3f} % "
+              f"(excess {d['false'] - d['floor_false']:+.3f} %), wrong-surface {d['wrong']:.3f} % vs {d['floor_wrong']:.3f} % "
+              f"(excess {d['wrong'] - d['floor_wrong']:+.3f} %)", flush=True)
+        row |= {"depth_med_mm": d["median"] * 1e3, "depth_false_pct": d["false"], "depth_false_excess_pct": d["false"] - d["floor_false"],
+                "depth_wrong_pct": d["wrong"]}
         rows.append(row)
     if a.depth_noise_free:  # registration alone: the same simulator with noise-free depth
         seed = a.drift_seed
         cap = simulate(w / f"capture_s{seed}_nonoise", "capture", 30, seed, a.size, write_gt_rgb_depth=True, depth_noise_k=0.0)
-        med, fal, wrong, cov, _ = depth_figures(cap, a.depth_frames, 0.0, cp.registration)
-        print(f"depth registration, noise-free sensor depth: median {med * 1e3:.3f} mm, false (>1 cm) {fal:.3f} %, "
-              f"coverage {cov:.2f} %", flush=True)
+        d = depth_figures(cap, a.depth_frames, 0.0, cp.registration)
+        print(f"depth registration, noise-free sensor depth: median {d['median'] * 1e3:.3f} mm, false (>1 cm) {d['false']:.3f} %, "
+              f"coverage {d['coverage']:.2f} %", flush=True)
     if a.drift:
         seed = a.drift_seed
         n = a.drift_frames or a.capture_frames
