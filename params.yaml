@@ -257,6 +257,8 @@ calib:
     inlier_m: 0.02
     min_inliers: 25
     refine_pnp: true
+    pnp_ransac_px: 1.0
+    pnp_ransac_iters: 100
     reproj_iters: 3
     reproj_sigmas: 3.0
     reproj_min_px: 0.5

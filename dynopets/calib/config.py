@@ -101,6 +101,9 @@ class VOParams(Section):
     inlier_m: float = Field(0.02, gt=0, description="3D inlier threshold (scaled with depth^2 / 1 m^2, floored at 1/4 of it)")
     min_inliers: int = Field(25, ge=3, description="a pair with fewer inliers gives no relative pose")
     refine_pnp: bool = Field(True, description="refine the Kabsch fit by the reprojection error of frame j's points in frame i")
+    pnp_ransac_px: float = Field(
+        1.0, ge=0, description="after the 3D fit: RANSAC PnP (EPnP) threshold (px) selecting the static consensus in pixels; 0 = off")
+    pnp_ransac_iters: int = Field(100, ge=1, description="RANSAC PnP iterations")
     reproj_iters: int = Field(
         3, ge=0, description="PnP refinement rounds that re-select inliers by reprojection error (moving forearm/hand features); 0 = off")
     reproj_sigmas: float = Field(3.0, gt=0, description="reprojection inlier threshold in robust pixel-noise sigmas")

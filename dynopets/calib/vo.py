@@ -177,14 +177,25 @@ def relative_pose(fi: FrameFeatures, fj: FrameFeatures, K: NDArray, p: VOParams,
     P3, uv = Pj[inl].astype(np.float64), fi.uv[ia][inl].astype(np.float64)
     Kf = np.asarray(K, float)
     rvec, _ = cv2.Rodrigues(R1)
-    rvec, tvec = cv2.solvePnPRefineLM(P3, uv, Kf, np.zeros(5), rvec, t1.reshape(3, 1).copy())
-    for _ in range(p.reproj_iters):  # re-select the inliers in pixels: slow movers pass the 3D threshold
-        keep = reprojection_inliers(P3, uv, Kf, rvec, tvec, p)
-        if keep.sum() < p.min_inliers:
+    tvec = t1.reshape(3, 1).copy()
+    keep = np.ones(n, bool)
+    if p.pnp_ransac_px > 0:
+        # slow movers (a forearm) pass the 3D threshold, which must allow for depth noise; pixels are ~10x
+        # more precise: the static consensus in pixel space, then re-selection at 3 robust sigmas
+        ok, rv, tv, cons = cv2.solvePnPRansac(P3, uv, Kf, None, iterationsCount=p.pnp_ransac_iters,
+                                              reprojectionError=p.pnp_ransac_px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP)
+        if ok and cons is not None and len(cons) >= p.min_inliers:
+            rvec, tvec = rv, tv
+            keep = np.zeros(n, bool)
+            keep[cons.ravel()] = True
+    rvec, tvec = cv2.solvePnPRefineLM(P3[keep], uv[keep], Kf, np.zeros(5), rvec, tvec)
+    for _ in range(p.reproj_iters):
+        sel = reprojection_inliers(P3, uv, Kf, rvec, tvec, p)
+        if sel.sum() < p.min_inliers:
             break
+        keep = sel
         rvec, tvec = cv2.solvePnPRefineLM(P3[keep], uv[keep], Kf, np.zeros(5), rvec, tvec)
-        n = int(keep.sum())
-    return make_T(cv2.Rodrigues(rvec)[0], tvec.ravel()), n
+    return make_T(cv2.Rodrigues(rvec)[0], tvec.ravel()), int(keep.sum())
 
 
 def reprojection_inliers(P: NDArray, uv: NDArray, K: NDArray, rvec: NDArray, tvec: NDArray, p: VOParams) -> NDArray[np.bool_]:
