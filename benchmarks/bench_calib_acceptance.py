@@ -8,7 +8,9 @@ seed), with the capture's clock offset magnitude set explicitly, then prints:
   ``T_c2cb`` and ``T_t2m``, clock-offset error, residuals;
 - capture sync with the calibrated ``T_c2cb``: offset error and the per-frame
   ``T_c2m`` error (median / max over valid frames), and the same with the
-  ground-truth ``T_c2cb`` (sync isolated);
+  ground-truth ``T_c2cb`` (sync isolated), and with the ground-truth camera motions of the
+  same frame pairs in place of the VO (the offset estimator's own error); the VO rotation
+  error per frame lag;
 - depth registration against ``ground_truth/depth_rgb``: median |error|,
   false (> 1 cm) and wrong-surface (> max(1 cm, 4 sigma(z))) rates, coverage, and the same
   figures of the depth sensor's own noise on the same pixels (the floor; the excess over it is
@@ -37,9 +39,9 @@ sys.path.insert(0, str(ROOT))
 
 from dynopets.calib.calib_session import calibrate_session  # noqa: E402
 from dynopets.calib.depth_registration import register_depth  # noqa: E402
-from dynopets.calib.sync import synchronise, vo_pairs  # noqa: E402
+from dynopets.calib.sync import RelPoses, synchronise, vo_pairs  # noqa: E402
 from dynopets.config import load_params  # noqa: E402
-from dynopets.geometry import rot_angle_deg  # noqa: E402
+from dynopets.geometry import inv_T, rot_angle_deg  # noqa: E402
 from dynopets.session import Session  # noqa: E402
 from dynopets.session.ground_truth import load_ground_truth  # noqa: E402
 from dynopets.sim.simulate import simulate_session  # noqa: E402
@@ -151,13 +153,21 @@ def main() -> None:
         rel, s_cap = vo_pairs(Session(cap), cp, seed=P.seed), Session(cap)
         mc = s_cap.mocap_camera
         print(f"  visual odometry: {len(rel.i)} frame pairs in {time.time() - t0:.0f} s", flush=True)
-        for label, X in (("calibrated", he.T_c2cb), ("gt", gtp.T_c2cb)):
+        G = inv_T(gtp.T_c2m[rel.i]) @ gtp.T_c2m[rel.j]  # ground-truth relative camera motions of the same pairs
+        e_vo = rot_angle_deg(np.swapaxes(G[:, :3, :3], 1, 2) @ rel.T[:, :3, :3])
+        lag = rel.j - rel.i
+        print("  VO rotation error vs ground truth, median (p95) per lag: " + ", ".join(
+            f"{L}: {np.median(e_vo[lag == L]):.4f} ({np.quantile(e_vo[lag == L], 0.95):.3f}) deg" for L in np.unique(lag)), flush=True)
+        rel_gt = RelPoses(rel.i, rel.j, G, rel.n_inliers)
+        # "gt-poses": ground-truth camera motions in place of the VO, the offset estimator's own error
+        for label, X, rr in (("calibrated", he.T_c2cb, rel), ("gt", gtp.T_c2cb, rel), ("gt-poses", gtp.T_c2cb, rel_gt)):
             t0 = time.time()
-            r = synchronise(rel, s_cap.frame_ids, s_cap.timestamps, mc.t, mc.T, X, cp)
+            r = synchronise(rr, s_cap.frame_ids, s_cap.timestamps, mc.t, mc.T, X, cp)
             tm = float(np.median(r.t_device))
             off = (r.offset_s + r.drift * tm) - (gtp.clock_offset_s + gtp.clock_drift * tm)
             er, et, nv, n = tc2m_err(r, gtp)
-            print(f"  sync with {label} T_c2cb ({time.time() - t0:.0f} s): offset {r.offset_s:+.4f} (gt {gtp.clock_offset_s:+.4f}) "
+            what = "gt T_c2cb, gt camera motions instead of VO" if label == "gt-poses" else f"{label} T_c2cb"
+            print(f"  sync with {what} ({time.time() - t0:.0f} s): offset {r.offset_s:+.4f} (gt {gtp.clock_offset_s:+.4f}) "
                   f"err {off * 1e3:+.3f} ms; T_c2m median {np.median(er):.4f} deg {np.median(et) * 1e3:.3f} mm, "
                   f"max {er.max():.3f} deg {et.max() * 1e3:.2f} mm on {nv}/{n} valid; peak ratio {r.quality['peak_ratio']}, "
                   f"rot residual median {r.quality['rotation_residual_deg']['median']:.3f} deg", flush=True)
