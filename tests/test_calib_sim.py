@@ -118,6 +118,26 @@ def test_T_c2m_through_the_calibrated_handeye(calib, capture):
     assert np.median(er) <= 0.2 and np.median(et) <= 0.002  # small session; full-size figures in the benchmark
 
 
+def test_vo_adds_little_to_the_offset_error(capture):
+    """The sync with the VO pairs against the sync with the ground-truth camera motions of the same pairs.
+
+    The difference is the VO's share of the offset error. On this session the holder's forearm (outside the
+    object mask) leaked into the VO and made it 1.28 ms before the pixel-space consensus of ``vo.py``.
+    """
+    root, gt, _, _, rel = capture
+    s, cp = Session(root), load_params().calib
+    mc = s.mocap_camera
+    G = inv_T(gt.T_c2m[rel.i]) @ gt.T_c2m[rel.j]
+    r_vo = synchronise(rel, s.frame_ids, s.timestamps, mc.t, mc.T, gt.T_c2cb, cp)
+    r_gt = synchronise(sync_module.RelPoses(rel.i, rel.j, G, rel.n_inliers), s.frame_ids, s.timestamps, mc.t, mc.T,
+                       gt.T_c2cb, cp)
+    tm = float(np.median(s.timestamps))
+    off = lambda r: r.offset_s + r.drift * tm  # noqa: E731
+    truth = gt.clock_offset_s + gt.clock_drift * tm
+    assert abs(off(r_gt) - truth) <= 0.0005  # the estimator itself, on exact camera motions
+    assert abs(off(r_vo) - off(r_gt)) <= 0.0005
+
+
 def _depth_errors(root, k_noise, every=15):
     """|error| on pixels valid in both, the wrong-surface count, the reference count and the noise-floor median."""
     s = Session(root)

@@ -8,10 +8,15 @@ depth image registered to the RGB camera; features on depth edges (3 x 3 depth
 range above 5 %) are dropped. Per frame pair (i, j): Hamming matching with
 Lowe's ratio test (L2 for SIFT, Hamming for ORB) and one match per feature, a RANSAC rigid 3D-3D fit (Kabsch,
 vectorised over hypotheses; depth-dependent inlier threshold) that keeps the
-dominant static background and rejects the hand and other movers, a Kabsch
-refit on the inliers, and a final Levenberg-Marquardt refinement of the
-reprojection error of frame j's 3D points in frame i (``solvePnPRefineLM``),
-since pixel positions are more precise than depth.
+dominant static background and rejects fast movers, a Kabsch refit on the
+inliers, then the reprojection error of frame j's 3D points in frame i, since
+pixel positions are about 10x more precise than depth: a RANSAC PnP (EPnP,
+``pnp_ransac_px``) selects the static consensus in pixels, which rejects slow
+movers that pass the 3D threshold (the holder's textured forearm, attached to
+the masked object but far outside the mask dilation: on a simulated capture it
+biased the clock offset by +2.1 ms, see docs/calibration.md), then
+Levenberg-Marquardt (``solvePnPRefineLM``) with inliers re-selected at
+``reproj_sigmas`` robust sigmas of the reprojection error.
 
 Pairs are registered directly (not chained), so their errors do not accumulate.
 """
