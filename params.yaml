@@ -244,6 +244,7 @@ calib:
     max_gap_s: 0.05
     mocap_smooth_s: 0.06
     robust_scale_deg: 0.5
+    weight_by_inliers: true
     min_peak_ratio: 1.2
   # masked RGB-D visual odometry used by sync
   vo:

@@ -158,7 +158,7 @@ def main() -> None:
         lag = rel.j - rel.i
         print("  VO rotation error vs ground truth, median (p95) per lag: " + ", ".join(
             f"{L}: {np.median(e_vo[lag == L]):.4f} ({np.quantile(e_vo[lag == L], 0.95):.3f}) deg" for L in np.unique(lag)), flush=True)
-        rel_gt = RelPoses(rel.i, rel.j, G, rel.n_inliers)
+        rel_gt = RelPoses(rel.i, rel.j, G, np.ones_like(rel.n_inliers))  # exact motions: equal weights
         # "gt-poses": ground-truth camera motions in place of the VO, the offset estimator's own error
         for label, X, rr in (("calibrated", he.T_c2cb, rel), ("gt", gtp.T_c2cb, rel), ("gt-poses", gtp.T_c2cb, rel_gt)):
             t0 = time.time()

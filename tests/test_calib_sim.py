@@ -129,7 +129,7 @@ def test_vo_adds_little_to_the_offset_error(capture):
     mc = s.mocap_camera
     G = inv_T(gt.T_c2m[rel.i]) @ gt.T_c2m[rel.j]
     r_vo = synchronise(rel, s.frame_ids, s.timestamps, mc.t, mc.T, gt.T_c2cb, cp)
-    r_gt = synchronise(sync_module.RelPoses(rel.i, rel.j, G, rel.n_inliers), s.frame_ids, s.timestamps, mc.t, mc.T,
+    r_gt = synchronise(sync_module.RelPoses(rel.i, rel.j, G, np.ones_like(rel.n_inliers)), s.frame_ids, s.timestamps, mc.t, mc.T,
                        gt.T_c2cb, cp)
     tm = float(np.median(s.timestamps))
     off = lambda r: r.offset_s + r.drift * tm  # noqa: E731

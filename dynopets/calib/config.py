@@ -85,6 +85,8 @@ class SyncParams(Section):
     max_gap_s: float = Field(0.05, gt=0, description="frames in a Mocap gap wider than this get no pose (invalid)")
     mocap_smooth_s: float = Field(0.06, ge=0, description="local quadratic smoothing half-window of the Mocap stream (s); 0 = off")
     robust_scale_deg: float = Field(0.5, gt=0, description="soft-L1 scale of the rotation residuals in the refinement")
+    weight_by_inliers: bool = Field(
+        True, description="weight each VO pair's rotation residual by its inlier count (information ~ n; normalised to median 1)")
     min_peak_ratio: float = Field(1.2, gt=1, description="correlation peak over the best secondary peak below this = ambiguous (warning)")
 
 

@@ -74,21 +74,27 @@ class RefinedOffset:
 
 
 def rotation_residuals(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset: float, drift: float, max_gap: float,
-                       X: NDArray | None = None) -> tuple[NDArray, NDArray, NDArray]:
+                       X: NDArray | None = None, weighted: bool = True) -> tuple[NDArray, NDArray, NDArray]:
     """Residual rotation vectors ``log(dR_b^T X dR_c X^T)`` for given clock parameters.
 
-    ``X`` is solved by Horn alignment unless given. Returns residuals (P, 3) (0 where invalid), valid (P,), X.
+    ``X`` is solved by (weighted) Horn alignment unless given. With ``weighted`` and ``rel.weight`` the
+    residuals are scaled by ``sqrt(weight)`` (least squares weighted by each pair's information).
+    Returns residuals (P, 3) (0 where invalid), valid (P,), X.
     """
     P = len(rel)
     tq = np.concatenate([rel.t_i, rel.t_j])
     Tq, ok = interpolate_poses(t_b, T_b, tq + offset + drift * tq, max_gap=max_gap)
     Rb = np.swapaxes(Tq[:P, :3, :3], 1, 2) @ Tq[P:, :3, :3]
     valid = ok[:P] & ok[P:]
+    w = rel.weight if weighted and rel.weight is not None else None
     if X is None:
-        X = kabsch_rotation(so3_log(Rb[valid]), so3_log(rel.R[valid])) if valid.sum() >= 2 else np.eye(3)
+        X = (kabsch_rotation(so3_log(Rb[valid]), so3_log(rel.R[valid]), None if w is None else w[valid])
+             if valid.sum() >= 2 else np.eye(3))
     E = np.swapaxes(Rb, 1, 2) @ X @ rel.R @ X.T
     r = so3_log(E)
     r[~valid] = 0.0
+    if w is not None:
+        r = r * np.sqrt(w)[:, None]
     return r, valid, X
 
 
@@ -197,8 +203,7 @@ def refine_offset(rel: RelRotations, t_b: NDArray, T_b: NDArray, offset0: float,
         x = res.x
     off, dr = params(x)
     r, valid, X_horn = rotation_residuals(rel, t_b, T_b, off, dr, p.max_gap_s)
-    if X is not None:
-        r, valid, _ = rotation_residuals(rel, t_b, T_b, off, dr, p.max_gap_s, X)
+    r, valid, _ = rotation_residuals(rel, t_b, T_b, off, dr, p.max_gap_s, X_horn if X is None else X, weighted=False)
     resid = np.degrees(np.linalg.norm(r, axis=1))
     resid[~valid] = np.nan
     return RefinedOffset(float(off), float(dr), X_horn, resid, float(xw[1] / span), span, n_win)

@@ -50,8 +50,16 @@ class RelPoses:
     T: NDArray[np.float64]
     n_inliers: NDArray[np.int64]
 
-    def rotations(self, t: NDArray) -> RelRotations:
-        return RelRotations(t[self.i], t[self.j], self.T[:, :3, :3], self.j - self.i)
+    def rotations(self, t: NDArray, weighted: bool = False) -> RelRotations:
+        """Relative rotations on the clock ``t`` (frame rows); ``weighted``: information ~ inlier count.
+
+        A pair's rotation is estimated from ``n`` features with independent pixel noise, so its
+        variance falls as ``1 / n`` (same geometry): weight ``n / median(n)``.
+        """
+        w = None
+        if weighted and len(self.n_inliers) and np.median(self.n_inliers) > 0:
+            w = self.n_inliers / float(np.median(self.n_inliers))
+        return RelRotations(t[self.i], t[self.j], self.T[:, :3, :3], self.j - self.i, w)
 
 
 @dataclass
@@ -147,7 +155,7 @@ def synchronise(rel: RelPoses, frame_index: NDArray, t_device: NDArray, t_body: 
     if len(rel.i) < 10:
         raise CalibError(f"not enough data: visual odometry registered only {len(rel.i)} frame pairs; "
                          "the background needs texture and valid depth outside the object mask")
-    rr = rel.rotations(t_device)
+    rr = rel.rotations(t_device, weighted=sp.weight_by_inliers)
     co = coarse_offset(rr, t_body, T_cb2m, sp)
     X = np.asarray(T_c2cb, float)[:3, :3] if sp.align == "handeye" else None
     ro = refine_offset(rr, t_body, T_cb2m, co.offset_s, sp, estimate_drift=estimate_drift, X=X)

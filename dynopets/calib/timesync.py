@@ -54,18 +54,23 @@ class RelRotations:
         ``R_c2w(t_i)^T R_c2w(t_j)``: frame j's orientation in frame i.
     lag : ndarray of int, shape (P,)
         Frame lag ``j - i`` (1 = consecutive frames).
+    weight : ndarray, shape (P,), optional
+        Relative information of each pair's rotation (residuals are scaled by ``sqrt(weight)`` in the
+        offset refinement; normalise to a median of 1 so robust scales keep their units); None = equal.
     """
 
     t_i: NDArray[np.float64]
     t_j: NDArray[np.float64]
     R: NDArray[np.float64]
     lag: NDArray[np.int64]
+    weight: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return len(self.t_i)
 
     def subset(self, m: NDArray[np.bool_]) -> "RelRotations":
-        return RelRotations(self.t_i[m], self.t_j[m], self.R[m], self.lag[m])
+        w = None if self.weight is None else self.weight[m]
+        return RelRotations(self.t_i[m], self.t_j[m], self.R[m], self.lag[m], w)
 
 
 def clean_stream(t: NDArray, T: NDArray, what: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
