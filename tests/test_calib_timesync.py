@@ -100,3 +100,34 @@ def test_periodic_motion_gives_an_ambiguous_peak_ratio():
     A, _ = interpolate_poses(tb, Tb, tc + 0.2)
     co = coarse_offset(relative_rotations(tc, pose_noise(A, rng, 0.001, 0.0), [1]), tb, Tb, SyncParams())
     assert co.peak_ratio is not None and co.peak_ratio < SyncParams().min_peak_ratio
+
+
+def test_pair_weights_downweight_biased_pairs():
+    """A third of the pairs is measured 8 ms late (as a biased VO would): weighted by their (low)
+    information the refinement ignores them; with equal weights it follows them by about 1/3 of 8 ms."""
+    from dynopets.calib.timesync import RelRotations
+
+    rng = np.random.default_rng(7)
+    X = random_rig(rng)
+    offset, late = 0.25, 0.008
+    tb = 50.0 + np.arange(0, 28, 1 / 120.0)
+    Tb = smooth_trajectory(tb, rng, rot_amp=0.8, trans_amp=0.3)
+    tc = 50.0 + np.arange(2.5, 22.0, 1 / 15.0)
+    p = SyncParams()
+    rel = relative_rotations(tc, np.tile(np.eye(4), (len(tc), 1, 1)), p.pair_lags)  # pairs and times only
+    bad = rng.random(len(rel)) < 1 / 3
+    shift = np.where(bad, late, 0.0)
+    A, ok = interpolate_poses(tb, Tb, np.concatenate([rel.t_i, rel.t_j]) + offset + np.tile(shift, 2))
+    assert ok.all()
+    C = (A @ X)[:, :3, :3]
+    P = len(rel)
+    R = np.swapaxes(C[:P], 1, 2) @ C[P:]
+    w = np.where(bad, 0.02, 1.0)
+    w = w / np.median(w)
+    Tb_noisy = pose_noise(Tb, rng, np.radians(0.02), 0.0002)
+    eq = RelRotations(rel.t_i, rel.t_j, R, rel.lag)
+    wt = RelRotations(rel.t_i, rel.t_j, R, rel.lag, w)
+    e_eq = refine_offset(eq, tb, Tb_noisy, offset + 0.01, p).offset_s - offset
+    e_wt = refine_offset(wt, tb, Tb_noisy, offset + 0.01, p).offset_s - offset
+    assert e_eq > 0.001, "equal weights must follow the late pairs (else the test shows nothing)"
+    assert abs(e_wt) < 0.0005
