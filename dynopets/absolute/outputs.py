@@ -53,8 +53,12 @@ def summary(res: SmoothResult) -> dict:
     }
 
 
-def plot_innovations(res: SmoothResult, path: str | os.PathLike) -> Path:
-    """PNG of translation / rotation innovations, Mahalanobis distances and positions over time."""
+def plot_innovations(res: SmoothResult, path: str | os.PathLike, depth_check=None) -> Path:
+    """PNG of translation / rotation innovations, Mahalanobis distances and positions over time.
+
+    With ``depth_check`` (:class:`dynopets.absolute.depthcheck.DepthCheck`) a fifth panel shows the
+    contradicted fraction per frame, its threshold and the vetoed frames.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,7 +67,8 @@ def plot_innovations(res: SmoothResult, path: str | os.PathLike) -> Path:
     t = res.t - res.t[0]
     rej = (res.flags & Flag.REJECTED) > 0
     rem = (res.flags & Flag.REMAPPED) > 0
-    fig, ax = plt.subplots(4, 1, figsize=(11, 10), sharex=True)
+    rows = 4 if depth_check is None else 5
+    fig, ax = plt.subplots(rows, 1, figsize=(11, 2.5 * rows), sharex=True)
     for i, c in enumerate("xyz"):
         ax[0].plot(t, res.innovation[:, 3 + i] * 1e3, lw=0.8, label=f"t{c}")
         ax[1].plot(t, np.degrees(res.innovation[:, i]), lw=0.8, label=f"r{c}")
@@ -78,12 +83,21 @@ def plot_innovations(res: SmoothResult, path: str | os.PathLike) -> Path:
         ax[3].plot(t, res.T_raw[:, i, 3], ".", ms=2, alpha=0.5, color=f"C{i}")
         ax[3].plot(t, res.T_refined[:, i, 3], lw=1, color=f"C{i}", label=f"refined {c} (dots: raw)")
     ax[3].set_ylabel("position (m)")
-    ax[3].set_xlabel("time (s)")
+    if depth_check is not None:
+        v = np.asarray(depth_check.veto, bool)
+        ax[4].plot(t, depth_check.score, ".", ms=3, color="k", label="contradicted fraction of the posed model")
+        ax[4].axhline(depth_check.threshold, color="r", lw=1, label=f"veto threshold {depth_check.threshold:.2f}")
+        ax[4].plot(t[v], depth_check.score[v], "x", color="r", label="vetoed (never used)")
+        ax[4].set_ylim(-0.02, 1.02)
+        ax[4].set_ylabel("depth check")
+        if depth_check.note:
+            ax[4].set_title("no veto: the model is not in the poses' object frame", fontsize=8)
+    ax[-1].set_xlabel("time (s)")
     for a in ax:
         a.legend(loc="upper right", fontsize=7, ncol=4)
         a.grid(alpha=0.3)
-    fig.suptitle(f"absolute smoother: {res.count(Flag.REJECTED)} rejected, {res.count(Flag.REMAPPED)} remapped, "
-                 f"{res.count(Flag.NO_MEASUREMENT)} without measurement")
+    fig.suptitle(f"absolute smoother: {res.count(Flag.REJECTED)} rejected ({res.count(Flag.DEPTH_VETO)} by the depth check), "
+                 f"{res.count(Flag.REMAPPED)} remapped, {res.count(Flag.NO_MEASUREMENT)} without measurement")
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
@@ -137,7 +151,7 @@ def write_result(res: SmoothResult, out: str | os.PathLike, plot: bool = True, d
                                   "judged": int(np.isfinite(depth_check.score).sum()), "note": depth_check.note}
         (tmp / "summary.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         if plot:
-            plot_innovations(res, tmp / "innovations.png")
+            plot_innovations(res, tmp / "innovations.png", depth_check)
     return out
 
 
