@@ -244,6 +244,7 @@ calib:
     max_gap_s: 0.05
     mocap_smooth_s: 0.06
     robust_scale_deg: 0.5
+    weight_by_inliers: true
     min_peak_ratio: 1.2
   # masked RGB-D visual odometry used by sync
   vo:
@@ -256,6 +257,12 @@ calib:
     ransac_iters: 300
     inlier_m: 0.02
     min_inliers: 25
+    refine_pnp: true
+    pnp_ransac_px: 1.0
+    pnp_ransac_iters: 100
+    reproj_iters: 3
+    reproj_sigmas: 3.0
+    reproj_min_px: 0.5
 
 absolute:
   imports:

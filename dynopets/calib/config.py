@@ -85,6 +85,8 @@ class SyncParams(Section):
     max_gap_s: float = Field(0.05, gt=0, description="frames in a Mocap gap wider than this get no pose (invalid)")
     mocap_smooth_s: float = Field(0.06, ge=0, description="local quadratic smoothing half-window of the Mocap stream (s); 0 = off")
     robust_scale_deg: float = Field(0.5, gt=0, description="soft-L1 scale of the rotation residuals in the refinement")
+    weight_by_inliers: bool = Field(
+        True, description="weight each VO pair's rotation residual by its inlier count (information ~ n; normalised to median 1)")
     min_peak_ratio: float = Field(1.2, gt=1, description="correlation peak over the best secondary peak below this = ambiguous (warning)")
 
 
@@ -101,6 +103,13 @@ class VOParams(Section):
     inlier_m: float = Field(0.02, gt=0, description="3D inlier threshold (scaled with depth^2 / 1 m^2, floored at 1/4 of it)")
     min_inliers: int = Field(25, ge=3, description="a pair with fewer inliers gives no relative pose")
     refine_pnp: bool = Field(True, description="refine the Kabsch fit by the reprojection error of frame j's points in frame i")
+    pnp_ransac_px: float = Field(
+        1.0, ge=0, description="after the 3D fit: RANSAC PnP (EPnP) threshold (px) selecting the static consensus in pixels; 0 = off")
+    pnp_ransac_iters: int = Field(100, ge=1, description="RANSAC PnP iterations")
+    reproj_iters: int = Field(
+        3, ge=0, description="PnP refinement rounds that re-select inliers by reprojection error (moving forearm/hand features); 0 = off")
+    reproj_sigmas: float = Field(3.0, gt=0, description="reprojection inlier threshold in robust pixel-noise sigmas")
+    reproj_min_px: float = Field(0.5, gt=0, description="floor of the reprojection inlier threshold (px)")
 
 
 class CalibParams(Section):

@@ -8,10 +8,15 @@ depth image registered to the RGB camera; features on depth edges (3 x 3 depth
 range above 5 %) are dropped. Per frame pair (i, j): Hamming matching with
 Lowe's ratio test (L2 for SIFT, Hamming for ORB) and one match per feature, a RANSAC rigid 3D-3D fit (Kabsch,
 vectorised over hypotheses; depth-dependent inlier threshold) that keeps the
-dominant static background and rejects the hand and other movers, a Kabsch
-refit on the inliers, and a final Levenberg-Marquardt refinement of the
-reprojection error of frame j's 3D points in frame i (``solvePnPRefineLM``),
-since pixel positions are more precise than depth.
+dominant static background and rejects fast movers, a Kabsch refit on the
+inliers, then the reprojection error of frame j's 3D points in frame i, since
+pixel positions are about 10x more precise than depth: a RANSAC PnP (EPnP,
+``pnp_ransac_px``) selects the static consensus in pixels, which rejects slow
+movers that pass the 3D threshold (the holder's textured forearm, attached to
+the masked object but far outside the mask dilation: on a simulated capture it
+biased the clock offset by +2.1 ms, see docs/calibration.md), then
+Levenberg-Marquardt (``solvePnPRefineLM``) with inliers re-selected at
+``reproj_sigmas`` robust sigmas of the reprojection error.
 
 Pairs are registered directly (not chained), so their errors do not accumulate.
 """
@@ -174,7 +179,52 @@ def relative_pose(fi: FrameFeatures, fj: FrameFeatures, K: NDArray, p: VOParams,
     R1, t1 = kabsch(Pj[inl], Pi[inl])
     if not p.refine_pnp:
         return make_T(R1, t1), n
+    P3, uv = Pj[inl].astype(np.float64), fi.uv[ia][inl].astype(np.float64)
+    Kf = np.asarray(K, float)
     rvec, _ = cv2.Rodrigues(R1)
-    rvec, tvec = cv2.solvePnPRefineLM(Pj[inl].astype(np.float64), fi.uv[ia][inl].astype(np.float64), np.asarray(K, float),
-                                      np.zeros(5), rvec, t1.reshape(3, 1).copy())
-    return make_T(cv2.Rodrigues(rvec)[0], tvec.ravel()), n
+    tvec = t1.reshape(3, 1).copy()
+    keep = np.ones(n, bool)
+    if p.pnp_ransac_px > 0:
+        # slow movers (a forearm) pass the 3D threshold, which must allow for depth noise; pixels are ~10x
+        # more precise: the static consensus in pixel space, then re-selection at 3 robust sigmas
+        ok, rv, tv, cons = cv2.solvePnPRansac(P3, uv, Kf, None, iterationsCount=p.pnp_ransac_iters,
+                                              reprojectionError=p.pnp_ransac_px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP)
+        if ok and cons is not None and len(cons) >= p.min_inliers:
+            rvec, tvec = rv, tv
+            keep = np.zeros(n, bool)
+            keep[cons.ravel()] = True
+    rvec, tvec = cv2.solvePnPRefineLM(P3[keep], uv[keep], Kf, np.zeros(5), rvec, tvec)
+    for _ in range(p.reproj_iters):
+        sel = reprojection_inliers(P3, uv, Kf, rvec, tvec, p)
+        if sel.sum() < p.min_inliers:
+            break
+        keep = sel
+        rvec, tvec = cv2.solvePnPRefineLM(P3[keep], uv[keep], Kf, np.zeros(5), rvec, tvec)
+    return make_T(cv2.Rodrigues(rvec)[0], tvec.ravel()), int(keep.sum())
+
+
+def reprojection_inliers(P: NDArray, uv: NDArray, K: NDArray, rvec: NDArray, tvec: NDArray, p: VOParams) -> NDArray[np.bool_]:
+    """Points whose reprojection error is below ``max(p.reproj_min_px, p.reproj_sigmas * sigma)``.
+
+    ``sigma`` is the robust per-axis pixel noise from the median residual norm (for isotropic
+    Gaussian noise the norm is Rayleigh distributed, median ``1.1774 sigma``).
+
+    Parameters
+    ----------
+    P : ndarray, shape (M, 3)
+        Points of frame j (metres).
+    uv : ndarray, shape (M, 2)
+        Their matched pixels in frame i.
+    K : ndarray, shape (3, 3)
+    rvec, tvec : ndarray, shape (3, 1)
+        Current ``T_j2i``.
+    p : VOParams
+
+    Returns
+    -------
+    keep : ndarray of bool, shape (M,)
+    """
+    pr, _ = cv2.projectPoints(P, rvec, tvec, K, np.zeros(5))
+    r = np.linalg.norm(pr[:, 0] - uv, axis=1)
+    sigma = float(np.median(r)) / 1.1774
+    return r < max(p.reproj_min_px, p.reproj_sigmas * sigma)
