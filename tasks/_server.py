@@ -69,13 +69,19 @@ def template_path() -> Path:
     return Path(root) / f"prefect-{version('prefect')}.db"
 
 
-def _copy_db(src: Path, dst: Path) -> None:
-    """Consistent copy of a (possibly live) SQLite database, published atomically at ``dst``."""
+def _copy_db(src: Path, dst: Path, rollback_journal: bool = False) -> None:
+    """Consistent copy of a (possibly live) SQLite database, published atomically at ``dst``.
+
+    ``rollback_journal``: store the copy in rollback-journal mode, so that reading it (seeding) leaves
+    no ``-wal``/``-shm`` files next to it (Prefect switches its own database to WAL when it connects).
+    """
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_name(f".{dst.name}.{uuid.uuid4().hex}.tmp")
     try:
         with closing(sqlite3.connect(f"file:{src}?mode=ro", uri=True)) as s, closing(sqlite3.connect(tmp)) as d:
             s.backup(d)
+            if rollback_journal:
+                d.execute("PRAGMA journal_mode=DELETE")
         os.replace(tmp, dst)
     finally:
         tmp.unlink(missing_ok=True)
@@ -110,7 +116,7 @@ def save_template(db: Path | None = None) -> None:
     if tpl.exists():
         return
     try:
-        _copy_db(db, tpl)
+        _copy_db(db, tpl, rollback_journal=True)
     except (sqlite3.Error, OSError):  # read-only cache folder etc.: only the speed-up is lost
         pass
 

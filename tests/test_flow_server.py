@@ -106,6 +106,7 @@ def test_template_once_then_seeded_homes_and_server_stopped(tmp_path):
         assert a.execute(q).fetchall() == b.execute(q).fetchall()
     assert _rows(home2, "flow_run") == 1
     assert templates[0].stat().st_mtime_ns == mtime, "the template is written once"
+    assert sorted(x.name for x in tpl.iterdir()) == [templates[0].name], "seeding must not leave journal files"
 
 
 @pytest.mark.slow
