@@ -322,12 +322,13 @@ absolute:
     enabled: true
     n_points: 400
     seed: 0
-    tol_m: 0.01
+    tol_m: 0.02               # gross errors only (1 cm also vetoed 5-8 mm jitter tails: precision 0.85 vs 0.98)
     zbuffer_points: 6000
     zbuffer_cell_px: 4
     min_support: 30
     z_threshold: 4.0
     floor: 0.35
+    baseline_window: 61       # thresholds relative to the median score of this many frames around (longer than a burst)
     weak_z: 2.0               # hysteresis: consecutive frames next to a vetoed one go too above this ...
     weak_floor: 0.25          # ... and this
     max_median: 0.5           # above: the model is not in the poses' object frame; veto nothing and say so

@@ -14,7 +14,7 @@ the project's parameters (and, for comparison, with white measurement noise
 * symmetry flips (``fp_flip``) remapped / rejected;
 * smoothing time (wall and process CPU) for the session.
 
-    python benchmarks/bench_absolute_smoother.py [--root /tmp/dynopets-bench-abs] [--specs mug:0 can:1 ...]
+    python benchmarks/bench_absolute_smoother.py [--root /tmp/dynopets-bench-abs] [--specs mug:0 can:1 ...] [--depth-check]
 """
 
 from __future__ import annotations
@@ -50,14 +50,21 @@ def session(root: Path, obj: str, seed: int, frames: int) -> Path:
     return out
 
 
-def run(sess: Path, sp) -> tuple[dict, object]:
+def run(sess: Path, sp, depth: bool = False) -> tuple[dict, object]:
+    """Import, (optionally) depth-check with the simulator's model (the mesh the simulated FoundationPose used), smooth, evaluate."""
     P = load_params().absolute
     s = Session(sess)
     gt = load_ground_truth(sess)
     est, _ = import_foundationpose(s.root / s.meta.estimates.foundationpose, s.frame_ids, s.timestamps, P.imports)
     sym = SymmetryGroup.from_info(gt.extra.get("models_info", {}))
     t0, c0 = time.perf_counter(), time.process_time()
-    res = smooth_estimates(est, sp, sym)
+    veto = None
+    if depth:
+        from dynopets.absolute.depthcheck import session_consistency
+
+        model = next((sess / "ground_truth" / "model").glob("model.*[!l]"))  # model.ply / model.obj, not model.mtl
+        veto = session_consistency(s, est.frame_index, est.T_o2c, est.valid, model, P.depth_check).veto
+    res = smooth_estimates(est, sp, sym, veto=veto)
     f = evaluate_against_gt(res, sess, sym)
     f["wall_s"], f["cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
     return f, res
@@ -209,20 +216,23 @@ def main() -> None:
     ap.add_argument("--figure", type=Path, default=None, help="PNG of raw vs refined errors of the first session")
     ap.add_argument("--ar-sweep", action="store_true", help="also sweep the jitter correlation on the first session")
     ap.add_argument("--white-sweep", action="store_true", help="also sweep the white fraction of the error on the first session")
+    ap.add_argument("--depth-check", action="store_true", help="also run the smoother after the depth check (the smooth stage's default)")
     args = ap.parse_args()
     P = load_params().absolute.smoother
-    variants = {"coloured (params.yaml)": P, "white noise model": P.model_copy(update={"meas_corr_time_s": 0.0})}
+    variants = {"coloured (params.yaml)": (P, False), "white noise model": (P.model_copy(update={"meas_corr_time_s": 0.0}), False)}
+    if args.depth_check:
+        variants["coloured + depth check"] = (P, True)
     speed_synthetic(P)
     nees_check()
     rows, allf = [], {}
     for spec in args.specs:
         obj, seed = spec.split(":")
         sess = session(args.root, obj, int(seed), args.frames)
-        for name, sp in variants.items():
-            f, res = run(sess, sp)
+        for name, (sp, dc) in variants.items():
+            f, res = run(sess, sp, dc)
             allf[f"{spec} {name}"] = f
             rows.append((spec, name, f))
-            if args.figure is not None and spec == args.specs[0] and sp is P:
+            if args.figure is not None and spec == args.specs[0] and sp is P and not dc:
                 figure(sess, res, args.figure)
     hdr = (f"{'session':<10} {'model':<22} {'ATE raw':>8} {'ref/raw':>7} {'rot/raw':>7} {'RPEr/raw':>8} "
            f"{'>1mm':>5} {'>.5deg':>6} {'maxexc':>11} {'inj':>4} {'flag':>4} {'recall':>6} {'prec':>5} "

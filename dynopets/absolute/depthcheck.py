@@ -19,9 +19,10 @@ Per frame, for points ``p`` sampled uniformly on the model surface (with outward
 4. the score is the contradicted fraction of the counted points (``support``); fewer than
    ``min_support`` counted points give NaN (not judged).
 
-A frame is vetoed when its score exceeds ``max(floor, median + z * 1.4826 * MAD)`` over the session's
-judged frames, and so are the consecutive frames around it above the weaker
-``max(weak_floor, median + weak_z * 1.4826 * MAD)`` (hysteresis: a burst's ramps go with its peak). Without masks every in-view point is counted as "inside".
+A frame is vetoed when its score exceeds ``max(floor, m + z * 1.4826 * MAD)``, with ``m`` the median of
+the judged scores within ``baseline_window`` frames around it and MAD over the whole session, and so are
+the consecutive frames around it above the weaker ``max(weak_floor, m + weak_z * 1.4826 * MAD)``
+(hysteresis: a burst's ramps go with its peak). Without masks every in-view point is counted as "inside".
 
 The model must be in the poses' object frame. For the built-in estimator it is by construction; imported
 poses are in the frame of the mesh FoundationPose was given, which should be the CAD stage's
@@ -248,18 +249,43 @@ def session_consistency(
                     f"points, > {p.max_median}): it is not in the poses' object frame (give FoundationPose the CAD stage's "
                     f"model/model.obj), so the depth check vetoes nothing")
         else:
-            veto = _hysteresis(score, judged, thr, max(p.weak_floor, float(np.median(s)) + p.weak_z * MAD_TO_SIGMA * mad))
+            base = _local_median(score, p.baseline_window)
+            strong = np.maximum(p.floor, base + p.z_threshold * MAD_TO_SIGMA * mad)
+            weak = np.maximum(p.weak_floor, base + p.weak_z * MAD_TO_SIGMA * mad)
+            veto = _hysteresis(score, judged, strong, weak)
     return DepthCheck(score, support, med, float(thr), veto, note)
 
 
-def _hysteresis(score: NDArray[np.float64], judged: NDArray[np.bool_], strong: float, weak: float) -> NDArray[np.bool_]:
+def _local_median(score: NDArray[np.float64], window: int) -> NDArray[np.float64]:
+    """Median of the judged scores within ``window`` rows around each row (NaN-aware), shape (N,).
+
+    Some stretches score higher than others although their poses are right (the object far away or seen
+    edge-on, where more of its points lie near the silhouette); a burst, shorter than the window, does not
+    move the local median much.
+    """
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    h = window // 2
+    pad = np.concatenate([np.full(h, np.nan), score, np.full(h, np.nan)])
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            out = np.nanmedian(sliding_window_view(pad, 2 * h + 1), axis=1)
+    return np.where(np.isfinite(out), out, np.nanmedian(score))
+
+
+def _hysteresis(score: NDArray[np.float64], judged: NDArray[np.bool_], strong, weak) -> NDArray[np.bool_]:
     """Frames above ``strong``, grown along consecutive rows above ``weak`` (a burst's ramps with it).
+
+    ``strong`` and ``weak`` are scalars or per-row arrays.
 
     Vetoing only the worst frames of a smooth burst leaves its ramps, which then pass the smoother's motion
     test as a short consistent segment; hysteresis (as in Canny's edge linking) takes the ramps too.
     """
     veto = judged & (score > strong)
-    above = judged & (score > min(weak, strong))
+    above = judged & (score > np.minimum(weak, strong))
     n = len(score)
     for k in np.flatnonzero(veto):
         for step in (-1, 1):
