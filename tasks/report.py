@@ -61,6 +61,13 @@ def load_sources(session: Path, raw: Path, refined: Path, edges: Path, fused: Pa
             for key, col in (("prior_residual_mm", "residual_mm"), ("box_jitter_px", "box_px")):
                 if r.get(col):
                     series[key][k] = float(r[col])
+    dc = refined / "refined" / "depth_check.csv"
+    if dc.exists():  # the smoother's depth check: contradicted fraction of the posed model per frame
+        series["depth_contradicted"] = np.full(len(fid), np.nan)
+        with open(dc, newline="") as fh:
+            for r in csv.DictReader(fh):
+                if r["score"] and int(r["index"]) in row:
+                    series["depth_contradicted"][row[int(r["index"])]] = float(r["score"])
     return {"frame_index": fid, "t": t, "sources": {"raw": T_raw, "refined": T_ref, "rel": T_rel_full, "fused": T_fus},
             "levels": levels, "series": series}
 
@@ -74,7 +81,7 @@ def box_size(model: Path) -> np.ndarray:
     return hi - lo
 
 
-@stage_task("diagnostics", version="2")
+@stage_task("diagnostics", version="3")
 def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges: Path, fused: Path, model: Path,
                       flow: FlowParams, view: ViewParams) -> None:
     """``session.rrd`` (rerun) and ``overlay.mp4`` with every source's reprojected box."""
