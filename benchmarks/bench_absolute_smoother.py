@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dynopets.absolute.depthcheck import smooth_with_depth_check
 from dynopets.absolute.estimates import AbsoluteEstimates
 from dynopets.absolute.evaluate import evaluate_against_gt
 from dynopets.absolute.importers import import_foundationpose
@@ -58,13 +59,8 @@ def run(sess: Path, sp, depth: bool = False) -> tuple[dict, object]:
     est, _ = import_foundationpose(s.root / s.meta.estimates.foundationpose, s.frame_ids, s.timestamps, P.imports)
     sym = SymmetryGroup.from_info(gt.extra.get("models_info", {}))
     t0, c0 = time.perf_counter(), time.process_time()
-    veto = None
-    if depth:
-        from dynopets.absolute.depthcheck import session_consistency
-
-        model = next((sess / "ground_truth" / "model").glob("model.*[!l]"))  # model.ply / model.obj, not model.mtl
-        veto = session_consistency(s, est.frame_index, est.T_o2c, est.valid, model, P.depth_check).veto
-    res = smooth_estimates(est, sp, sym, veto=veto)
+    model = next((sess / "ground_truth" / "model").glob("model.*[!l]")) if depth else None  # .ply / .obj, not .mtl
+    res, _ = smooth_with_depth_check(est, P.model_copy(update={"smoother": sp}), sym, s, model)
     f = evaluate_against_gt(res, sess, sym)
     f["wall_s"], f["cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
     return f, res

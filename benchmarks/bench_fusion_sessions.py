@@ -133,21 +133,16 @@ def evaluate(session: Path, inp: Path, fused_dir: Path, res) -> dict:
 
 
 def resmooth(session: Path, inp: Path, params) -> None:
-    """Re-run the depth check and the smoother on the stored raw estimates with the current library (the smooth stage's work)."""
-    from dynopets.absolute.depthcheck import session_consistency
+    """Re-run the smooth stage's work (depth check, smoother) on the stored raw estimates with the current library."""
+    from dynopets.absolute.depthcheck import smooth_with_depth_check
     from dynopets.absolute.estimates import AbsoluteEstimates
     from dynopets.absolute.outputs import write_result
-    from dynopets.absolute.smoother import smooth_estimates
     from dynopets.absolute.symmetry import SymmetryGroup
     from dynopets.session import Session
 
     est = AbsoluteEstimates.load(inp / "absolute" / "raw.npz")
     sym = SymmetryGroup.from_models_info(inp / "cad" / "model" / "models_info.json")
-    check = None
-    if params.absolute.depth_check.enabled:
-        check = session_consistency(Session(session), est.frame_index, est.T_o2c, est.valid, inp / "cad" / "model" / "model.obj",
-                                    params.absolute.depth_check)
-    res = smooth_estimates(est, params.absolute.smoother, sym, veto=None if check is None else check.veto)
+    res, check = smooth_with_depth_check(est, params.absolute, sym, Session(session), inp / "cad" / "model" / "model.obj")
     write_result(res, inp / "smooth" / "refined", plot=False, depth_check=check)
 
 

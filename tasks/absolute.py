@@ -34,23 +34,19 @@ def absolute_stage(out: Path, session: Path, source: str, model: Path | None, pa
     (out / "absolute.json").write_text(json.dumps({"source": source, "warnings": warnings}, indent=2) + "\n")
 
 
-@stage_task("smooth", version="3")
+@stage_task("smooth", version="4")
 def smooth_stage(out: Path, session: Path, raw: Path, model: Path | None, obj_id: int, params: AbsoluteParams) -> None:
     """Depth check, then outlier-gated, symmetry-aware smoothing; writes ``refined/`` (and ``refined/depth_check.csv``)."""
+    from dynopets.absolute.depthcheck import smooth_with_depth_check
     from dynopets.absolute.estimates import AbsoluteEstimates
     from dynopets.absolute.outputs import write_result
-    from dynopets.absolute.smoother import smooth_estimates
     from dynopets.absolute.symmetry import SymmetryGroup
+    from dynopets.session import Session
 
     est = AbsoluteEstimates.load(raw / "raw.npz")
-    sym = check = None
+    sym = mesh = None
     if model is not None:
         sym = SymmetryGroup.from_models_info(model / "model" / "models_info.json", obj_id)
-        if params.depth_check.enabled:
-            from dynopets.absolute.depthcheck import session_consistency
-            from dynopets.session import Session
-
-            check = session_consistency(Session(session), est.frame_index, est.T_o2c, est.valid,
-                                        model / "model" / "model.obj", params.depth_check)
-    res = smooth_estimates(est, params.smoother, sym, veto=None if check is None else check.veto)
+        mesh = model / "model" / "model.obj"
+    res, check = smooth_with_depth_check(est, params, sym, Session(session), mesh)
     write_result(res, out / "refined", plot=True, depth_check=check)

@@ -5,7 +5,7 @@ hand covers the object the relative edges that could contradict it are missing t
 model, placed at the estimated pose, must lie on the measured surface. This is the check the paper's
 annotators made by eye, as a number.
 
-Per frame, for points ``p`` sampled uniformly on the model surface (with outward normals ``n``):
+Per frame, for points ``p`` sampled uniformly on the model surface:
 
 1. ``p_c = T_o2c p``; keep the points that project into the RGB image and are visible: not behind the
    model itself, by a point z-buffer of the model's vertices on a grid of ``zbuffer_cell_px`` pixels
@@ -57,7 +57,8 @@ class DepthCheck:
         Counted points.
     median_mm : ndarray, shape (N,)
         Median ``|z_measured - z_model|`` of the in-mask points (mm; NaN without any).
-    threshold : float
+    threshold : ndarray, shape (N,)
+        The veto threshold each frame was held to (relative to its local median; NaN where not judged).
     veto : ndarray of bool, shape (N,)
     note : str
         Why nothing was vetoed although frames were judged ('' otherwise).
@@ -66,7 +67,7 @@ class DepthCheck:
     score: NDArray[np.float64]
     support: NDArray[np.int64]
     median_mm: NDArray[np.float64]
-    threshold: float
+    threshold: NDArray[np.float64]
     veto: NDArray[np.bool_]
     note: str = ""
 
@@ -239,21 +240,49 @@ def session_consistency(
     judged = np.isfinite(score) & (support >= p.min_support)
     score[~judged] = np.nan
     s = score[judged]
-    thr, note = p.floor, ""
+    strong, note = np.full(n, np.nan), ""
     veto = np.zeros(n, bool)
     if len(s):
         mad = float(np.median(np.abs(s - np.median(s))))
-        thr = max(p.floor, float(np.median(s)) + p.z_threshold * MAD_TO_SIGMA * mad)
+        base = _local_median(score, p.baseline_window)
+        strong = np.where(judged, np.maximum(p.floor, base + p.z_threshold * MAD_TO_SIGMA * mad), np.nan)
         if float(np.median(s)) > p.max_median:
             note = (f"{mesh_path}: the model contradicts the measured depth at the median frame ({np.median(s):.2f} of its "
                     f"points, > {p.max_median}): it is not in the poses' object frame (give FoundationPose the CAD stage's "
                     f"model/model.obj), so the depth check vetoes nothing")
         else:
-            base = _local_median(score, p.baseline_window)
-            strong = np.maximum(p.floor, base + p.z_threshold * MAD_TO_SIGMA * mad)
             weak = np.maximum(p.weak_floor, base + p.weak_z * MAD_TO_SIGMA * mad)
             veto = _hysteresis(score, judged, strong, weak)
-    return DepthCheck(score, support, med, float(thr), veto, note)
+    return DepthCheck(score, support, med, strong, veto, note)
+
+
+def smooth_with_depth_check(est, params, sym, session=None, mesh_path=None, progress: bool = False):
+    """The smooth stage's work: the depth check (when ``session`` and ``mesh_path`` are given and it is
+    enabled), then :func:`~dynopets.absolute.smoother.smooth_estimates` with its vetoes.
+
+    Parameters
+    ----------
+    est : AbsoluteEstimates
+    params : AbsoluteParams
+        ``depth_check`` and ``smoother`` are used.
+    sym : SymmetryGroup or None
+    session : dynopets.session.Session, optional
+    mesh_path : path, optional
+        Model in the estimates' object frame.
+    progress : bool
+
+    Returns
+    -------
+    result : SmoothResult
+    check : DepthCheck or None
+    """
+    from dynopets.absolute.smoother import smooth_estimates
+
+    check = None
+    if session is not None and mesh_path is not None and params.depth_check.enabled:
+        check = session_consistency(session, est.frame_index, est.T_o2c, est.valid, mesh_path, params.depth_check, progress)
+    res = smooth_estimates(est, params.smoother, sym, progress=progress, veto=None if check is None else check.veto)
+    return res, check
 
 
 def _local_median(score: NDArray[np.float64], window: int) -> NDArray[np.float64]:
@@ -263,16 +292,15 @@ def _local_median(score: NDArray[np.float64], window: int) -> NDArray[np.float64
     edge-on, where more of its points lie near the silhouette); a burst, shorter than the window, does not
     move the local median much.
     """
+    import warnings
+
     from numpy.lib.stride_tricks import sliding_window_view
 
     h = window // 2
     pad = np.concatenate([np.full(h, np.nan), score, np.full(h, np.nan)])
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            out = np.nanmedian(sliding_window_view(pad, 2 * h + 1), axis=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows
+        out = np.nanmedian(sliding_window_view(pad, 2 * h + 1), axis=1)
     return np.where(np.isfinite(out), out, np.nanmedian(score))
 
 

@@ -10,7 +10,7 @@ Folder layout (written atomically, all or nothing)::
                        cov_cross_gtsam ((N-1) x 6x6, consecutive frames), flag_bits,
                        d2, innovation, turned_deg, gate, iterations
       flags.csv        index,t,flag,flags_all,d2,turned_deg
-      depth_check.csv  index,score,support,median_mm,veto (when the depth check ran)
+      depth_check.csv  index,score,threshold,support,median_mm,veto (when the depth check ran)
 
 ``flag`` is one of ``accepted``, ``rejected_outlier``, ``symmetry_remapped``,
 ``no_measurement`` (the fusion stage's input vocabulary, precedence in that
@@ -86,7 +86,7 @@ def plot_innovations(res: SmoothResult, path: str | os.PathLike, depth_check=Non
     if depth_check is not None:
         v = np.asarray(depth_check.veto, bool)
         ax[4].plot(t, depth_check.score, ".", ms=3, color="k", label="contradicted fraction of the posed model")
-        ax[4].axhline(depth_check.threshold, color="r", lw=1, label=f"veto threshold {depth_check.threshold:.2f}")
+        ax[4].plot(t, depth_check.threshold, color="r", lw=1, label="veto threshold (local)")
         ax[4].plot(t[v], depth_check.score[v], "x", color="r", label="vetoed (never used)")
         ax[4].set_ylim(-0.02, 1.02)
         ax[4].set_ylabel("depth check")
@@ -116,8 +116,8 @@ def write_result(res: SmoothResult, out: str | os.PathLike, plot: bool = True, d
     plot : bool
         Also write ``innovations.png``.
     depth_check : dynopets.absolute.depthcheck.DepthCheck, optional
-        Also write ``depth_check.csv`` (index, score, support, median_mm, veto) and its
-        threshold and veto count in ``summary.json``.
+        Also write ``depth_check.csv`` (index, score, threshold, support, median_mm, veto) and the
+        median threshold and veto count in ``summary.json``.
 
     Returns
     -------
@@ -141,13 +141,17 @@ def write_result(res: SmoothResult, out: str | os.PathLike, plot: bool = True, d
         (tmp / "flags.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
         doc = summary(res)
         if depth_check is not None:
-            rows = ["index,score,support,median_mm,veto"]
+            def num(x: float, fmt: str) -> str:
+                return "" if not np.isfinite(x) else format(x, fmt)
+
+            rows = ["index,score,threshold,support,median_mm,veto"]
             for i in range(len(res.t)):
-                sc, md = depth_check.score[i], depth_check.median_mm[i]
-                rows.append(f"{res.frame_index[i]},{'' if not np.isfinite(sc) else f'{sc:.4f}'},{int(depth_check.support[i])},"
-                            f"{'' if not np.isfinite(md) else f'{md:.2f}'},{int(depth_check.veto[i])}")
+                rows.append(f"{res.frame_index[i]},{num(depth_check.score[i], '.4f')},{num(depth_check.threshold[i], '.4f')},"
+                            f"{int(depth_check.support[i])},{num(depth_check.median_mm[i], '.2f')},{int(depth_check.veto[i])}")
             (tmp / "depth_check.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
-            doc["depth_check"] = {"threshold": round(float(depth_check.threshold), 4), "vetoed": int(depth_check.veto.sum()),
+            thr = depth_check.threshold[np.isfinite(depth_check.threshold)]
+            doc["depth_check"] = {"threshold_median": round(float(np.median(thr)), 4) if len(thr) else None,
+                                  "vetoed": int(depth_check.veto.sum()),
                                   "judged": int(np.isfinite(depth_check.score).sum()), "note": depth_check.note}
         (tmp / "summary.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         if plot:

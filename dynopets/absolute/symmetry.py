@@ -239,6 +239,19 @@ class SymmetryGroup:
         turned = float(np.degrees(np.linalg.norm(log3(T_z[:3, :3].T @ out[:3, :3]))))
         return out, turned
 
+    def nearest_in_rotation(self, T_est: NDArray[np.float64], T_gt: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Each estimate's group element nearest the reference in rotation (translation only breaks ties).
+
+        Parameters
+        ----------
+        T_est, T_gt : ndarray, shape (N, 4, 4)
+
+        Returns
+        -------
+        T_mapped : ndarray, shape (N, 4, 4)
+        """
+        return self.nearest(T_est, T_gt, np.diag([1.0, 1.0, 1.0, 1e-6, 1e-6, 1e-6]))[0]
+
     def min_error(self, T_est: NDArray[np.float64], T_gt: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Symmetry-aware per-frame error of estimates against ground truth.
 
@@ -252,8 +265,7 @@ class SymmetryGroup:
         r_err_deg : ndarray, shape (N,)
             Errors of the group element of ``T_est`` nearest ``T_gt`` in rotation.
         """
-        W = np.diag([1.0, 1.0, 1.0, 1e-6, 1e-6, 1e-6])
-        T_m, _ = self.nearest(T_est, T_gt, W)
+        T_m = self.nearest_in_rotation(T_est, T_gt)
         r = np.degrees(np.linalg.norm(so3_log(np.swapaxes(T_gt[:, :3, :3], 1, 2) @ T_m[:, :3, :3]), axis=1))
         return np.linalg.norm(T_m[:, :3, 3] - T_gt[:, :3, 3], axis=1), r
 

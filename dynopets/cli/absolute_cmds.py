@@ -96,27 +96,23 @@ def register(app: typer.Typer) -> None:
         """Smooth estimates with the outlier-gated, symmetry-aware SE(3) EKF + RTS smoother."""
         from dynopets.absolute.errors import AbsoluteError
         from dynopets.absolute.estimates import AbsoluteEstimates
+        from dynopets.absolute.depthcheck import smooth_with_depth_check
         from dynopets.absolute.outputs import summary, write_result
-        from dynopets.absolute.smoother import smooth_estimates
         from dynopets.absolute.symmetry import SymmetryGroup
+        from dynopets.session import Session
 
         P = get_params(params).absolute
-        sym = check = None
+        sym = None
         if symmetry is not None:
             if obj_id is None:
                 raise AbsoluteError("--symmetry needs --obj-id (the object's key in models_info.json)")
             sym = SymmetryGroup.from_models_info(symmetry, obj_id)
-        est = AbsoluteEstimates.load(estimates)
         if (session is None) != (model is None):
             raise AbsoluteError("the depth check needs both --session and --model")
-        if session is not None and P.depth_check.enabled:
-            from dynopets.absolute.depthcheck import session_consistency
-            from dynopets.session import Session
-
-            check = session_consistency(Session(session), est.frame_index, est.T_o2c, est.valid, model, P.depth_check, progress=True)
-            if check.note:
-                console.print(f"[yellow]note:[/] {check.note}", highlight=False)
-        res = smooth_estimates(est, P.smoother, sym, progress=True, veto=None if check is None else check.veto)
+        res, check = smooth_with_depth_check(AbsoluteEstimates.load(estimates), P, sym,
+                                             None if session is None else Session(session), model, progress=True)
+        if check is not None and check.note:
+            console.print(f"[yellow]note:[/] {check.note}", highlight=False)
         write_result(res, out, plot=plot, depth_check=check)
         if rrd is not None:
             from dynopets.viz.absolute import log_smoothing

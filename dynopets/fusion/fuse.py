@@ -179,7 +179,6 @@ def fuse(
     t = np.interp(frames, abs_poses.frame_index, abs_poses.t) if len(abs_poses.t) > 1 else frames.astype(float)
     t[has_abs] = abs_poses.t[pa]
     notes: list[str] = []
-    sym_phi = np.zeros(n)
     T_box = T_abs  # the box criterion judges the smoother's poses as they are (their symmetry angle is smooth in time)
     if sym is not None and sym.axis is not None and gp.symmetry_align and len(ei):
         T_abs, sym_phi, sym_res = align_to_edges(T_abs, has_abs, np.searchsorted(frames, ei), np.searchsorted(frames, ej), Z, sym,

@@ -8,10 +8,12 @@ frames carries that: ``Z_k = T_k @ inv(T_k+1)`` (the fusion's ``inv(X_k) @ X_k+1
 ``inv(Cov(delta_k))`` of :func:`dynopets.absolute.smoother.motion_covariance`. Without them the relative
 edges' noise (0.3-0.6 deg per edge on the simulator) enters the fused frame-to-frame rotation unopposed.
 
-:func:`fuse` uses a motion edge only while the priors at both of its ends are ``reliable``: where a
-prior is down-weighted, the smoother may have followed a wrong measurement, and so may its motion.
-For a continuous symmetry the rotation about the axis is unobservable to the absolute estimator; that
-direction is removed from the information (its Schur complement), so the relative edges alone decide it.
+:func:`fuse` uses a motion edge only while each end is ``reliable`` or was judged by the smoother alone
+(its refined pose there is the motion model's interpolation): where the mask flags, an override or the
+automatic checks down-weight a prior, the smoother may have followed a wrong measurement, and so may its
+motion. For a continuous symmetry the rotation about the axis is unobservable to the absolute estimator;
+that direction is removed from the information (its Schur complement, up to a small floor), so the
+relative edges alone decide it.
 """
 
 from __future__ import annotations

@@ -93,7 +93,7 @@ def nearest_to_truth(T_est: NDArray[np.float64], T_gt: NDArray[np.float64], sym:
     out = np.array(T_est, dtype=np.float64)
     ok = np.isfinite(out).all(axis=(1, 2))
     if ok.any():
-        out[ok], _ = sym.nearest(out[ok], T_gt[ok], np.diag([1.0, 1.0, 1.0, 1e-6, 1e-6, 1e-6]))
+        out[ok] = sym.nearest_in_rotation(out[ok], T_gt[ok])
     return out
 
 
