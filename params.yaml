@@ -447,6 +447,30 @@ fusion:
     residual_floor_mm: 6.0
     residual_floor_deg: 2.5
     mask_flag_level: unreliable
+  anchors:                    # depth anchors: the model aligned to the frame's masked depth (docs/fusion.md)
+    enabled: true
+    frames: uncovered_or_unreliable   # uncovered (no relative edge) | uncovered_or_unreliable (also down-weighted priors)
+    information_scale: 0.1    # of J^T J / sigma^2: one depth image's points are not independent
+    min_eigenvalue: 1.0       # floor of the information's eigenvalues (unconstrained directions, e.g. a can's axis)
+    robust_kernel: cauchy
+    robust_k: 5.0
+    voxel_m: 0.004
+    max_dist_factor: 2.5
+    iterations: 30
+    tolerance: 1.0e-06
+    degenerate_ratio: 0.1     # no ICP step along directions this much weaker than the best (a cylinder's axis)
+    model_points: 20000
+    model_voxel_m: 0.002
+    seed: 0
+    depth_min_m: 0.1
+    depth_max_m: 3.0
+    mask_erode_px: 2
+    min_points: 40
+    min_fitness: 0.8
+    max_rmse_mm: 4.0
+    max_correction_mm: 20.0
+    max_correction_deg: 10.0
+    check_frames: 8           # reliable frames aligned first; most failing = model not in the poses' frame: no anchors
   masks:
     binary_threshold: 0
     min_area_px: 20

@@ -146,7 +146,7 @@ def resmooth(session: Path, inp: Path, params) -> None:
     write_result(res, inp / "smooth" / "refined", plot=False, depth_check=check)
 
 
-def fuse_one(session: Path, inp: Path, params) -> tuple[dict, float]:
+def fuse_one(session: Path, inp: Path, params, notes: bool = False) -> tuple[dict, float]:
     from dynopets.fusion.run import fuse_files
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -156,6 +156,9 @@ def fuse_one(session: Path, inp: Path, params) -> tuple[dict, float]:
                             session=session, model=inp / "cad" / "model" / "model.obj",
                             symmetry=inp / "cad" / "model" / "models_info.json")
         dt = time.perf_counter() - t0
+        if notes:
+            for line in res.notes:
+                print(f"   {session.name}: {line}")
         return evaluate(session, inp, Path(tmp), res), dt
 
 
@@ -172,6 +175,7 @@ def main() -> None:
     ap.add_argument("--params", type=Path, default=None, help="params.yaml for the fusion step (default the project's)")
     ap.add_argument("--worst", type=int, default=0, help="list the N worst fused frames (translation) per session")
     ap.add_argument("--worst-rot", action="store_true", help="rank the worst frames by rotation error")
+    ap.add_argument("--notes", action="store_true", help="print the fusion's notes per session (depth anchors, symmetry, LM)")
     a = ap.parse_args()
     from dynopets.config import load_params
 
@@ -196,7 +200,7 @@ def main() -> None:
             continue
         if a.resmooth:
             resmooth(sess, inp, params)
-        ev, dt = fuse_one(sess, inp, params)
+        ev, dt = fuse_one(sess, inp, params, a.notes)
         rows.append((name, ev, dt))
         if a.worst:
             et_r, et_f = ev["et"]

@@ -119,6 +119,41 @@ class ReliabilityParams(Section):
     )
 
 
+class AnchorParams(Section):
+    """Depth anchors: the model aligned to a frame's masked depth as an extra prior (docs/fusion.md, 'Depth anchors')."""
+
+    enabled: bool = Field(True, description="anchor frames the graph barely observes (no relative edge, or a down-weighted prior)")
+    frames: Literal["uncovered", "uncovered_or_unreliable"] = Field(
+        "uncovered_or_unreliable", description="which frames get an anchor: those in no accepted relative edge, or also those "
+        "whose absolute prior ended below 'reliable'",
+    )
+    information_scale: float = Field(
+        0.1, gt=0, description="scale of J^T J / sigma^2 (the points of one depth image are not independent measurements)")
+    min_eigenvalue: float = Field(1.0, gt=0, description="floor of the anchor information's eigenvalues (1/rad^2, 1/m^2)")
+    robust_kernel: Literal["none", "huber", "cauchy"] = Field("cauchy", description="robust kernel on anchor priors")
+    robust_k: float = Field(5.0, gt=0, description="kernel width (whitened units of a 6-dof factor)")
+    voxel_m: float = Field(0.004, gt=0, description="scene voxel (m); also the ICP's Huber scale")
+    max_dist_factor: float = Field(2.5, gt=0, description="ICP correspondence distance, in voxels (twice this in the first half)")
+    iterations: int = Field(30, ge=1)
+    tolerance: float = Field(1e-6, gt=0, description="ICP stops when the update is below this (m; rotations times the model radius)")
+    degenerate_ratio: float = Field(
+        0.1, gt=0, lt=1, description="ICP takes no step along directions whose normal-matrix eigenvalue (rotations scaled by the "
+        "model radius) is below this fraction of the largest: the surface leaves them free (a cylinder's axis)",
+    )
+    model_points: int = Field(20000, ge=100, description="model surface samples before thinning")
+    model_voxel_m: float = Field(0.002, gt=0, description="model thinning voxel (m)")
+    seed: int = Field(0, description="seed of the model sampling")
+    depth_min_m: float = Field(0.1, ge=0)
+    depth_max_m: float = Field(3.0, gt=0)
+    mask_erode_px: int = Field(2, ge=0, description="mask erosion before taking depth (mixed-depth silhouette pixels)")
+    min_points: int = Field(40, ge=6, description="fewer masked depth points: no anchor")
+    min_fitness: float = Field(0.8, ge=0, le=1, description="ICP inlier fraction below which the anchor is not used")
+    max_rmse_mm: float = Field(4.0, gt=0, description="point-to-plane RMS residual above which the anchor is not used")
+    max_correction_mm: float = Field(20.0, gt=0, description="a larger move from the fused pose is another basin, not a refinement")
+    max_correction_deg: float = Field(10.0, gt=0)
+    check_frames: int = Field(8, ge=0, description="reliable frames aligned first: if most fail the gates, no anchors (model frame check)")
+
+
 class FusionParams(Section):
     """Parameters of the fusion stage and of mask import."""
 
@@ -126,4 +161,5 @@ class FusionParams(Section):
     lm: LMParams = LMParams()
     reliability: ReliabilityParams = ReliabilityParams()
     masks: MaskParams = MaskParams()
+    anchors: AnchorParams = AnchorParams()
     compute_marginals: bool = Field(True, description="per-frame marginal covariances (gtsam.Marginals)")

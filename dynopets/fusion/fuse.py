@@ -18,7 +18,7 @@ from dynopets.fusion.config import FusionParams
 from dynopets.fusion.edgecheck import screen_session
 from dynopets.fusion.errors import FusionError
 from dynopets.fusion.graph import (
-    build_graph, check_constrained, frame_ranges, initial_values, marginal_covariances, prior_information, solve,
+    add_priors, build_graph, check_constrained, frame_ranges, initial_values, marginal_covariances, prior_information, solve,
 )
 from dynopets.fusion.inputs import AbsolutePoses
 from dynopets.fusion.overrides import LoadedOverrides, resolve_overrides
@@ -76,6 +76,8 @@ class FusionResult:
         Relative edges removed by the screening (ends, disagreement, thresholds, box scores).
     edges_restored : list of dict
         Edges rejected at first and restored (``restored_round``) because an end was down-weighted later.
+    anchors : list of Anchor
+        Depth alignments tried (:mod:`dynopets.fusion.anchors`), used or not.
     """
 
     frame_index: NDArray[np.int64]
@@ -99,6 +101,7 @@ class FusionResult:
     notes: list[str] = field(default_factory=list)
     edges_rejected: list[dict] = field(default_factory=list)
     edges_restored: list[dict] = field(default_factory=list)
+    anchors: list = field(default_factory=list)
 
     @property
     def downweighted(self) -> NDArray[np.bool_]:
@@ -133,6 +136,7 @@ def fuse(
     abs_poses: AbsolutePoses, edges: RelativeEdges | None, params: FusionParams, K: NDArray[np.float64] | None = None,
     box_corners_o: NDArray[np.float64] | None = None, overrides: LoadedOverrides | None = None,
     mask_flags: dict[int, list[str]] | None = None, progress: bool = False, sym: SymmetryGroup | None = None,
+    anchors=None,
 ) -> FusionResult:
     """Fuse absolute and relative poses in a pose graph, with automatic reliability.
 
@@ -156,6 +160,10 @@ def fuse(
         The object's symmetries; with a continuous one (and ``graph.symmetry_align``) the
         absolute poses are first rotated about the axis into the relative edges' angle
         (:func:`dynopets.fusion.symmetry.align_to_edges`); ``T_o2c_abs`` holds the aligned poses.
+    anchors : DepthAnchors, optional
+        With ``params.anchors.enabled``: after the reliability's fixed point, the frames the graph
+        barely observes are aligned to their masked depth and anchored (one more solve; see
+        :mod:`dynopets.fusion.anchors`).
 
     Returns
     -------
@@ -351,6 +359,17 @@ def fuse(
     finally:
         if bar is not None:
             bar.stop()
+    anchor_list: list = []
+    if anchors is not None and params.anchors.enabled:
+        lam = lam_now()
+        anchor_list, res_a, g_a = _anchor(anchors, params, frames, X, T_abs, has_abs, level, ei, ej, notes,
+                                     lambda: graph_now(prior_information(T_abs, lam, gp.prior_frame), lam))
+        if res_a is not None:
+            res, g = res_a, g_a
+            X = res.X
+            rounds.append({"round": len(rounds) + 1, "solved": True, "lm_iterations": res.iterations, "initial_error": res.initial_error,
+                           "final_error": res.final_error, "n_reliable": int(sum(lv == "reliable" for lv in level)),
+                           "n_new_decisions": 0, "depth_anchors": int(sum(a.used for a in anchor_list))})
     edges_restored = [d for d in edges_rejected if "restored_round" in d]
     edges_rejected = [d for d in edges_rejected if "restored_round" not in d]
     if edges_restored:
@@ -361,5 +380,44 @@ def fuse(
         notes.append(f"override dropped priors of frames {frame_ranges([int(frames[k]) for k in range(n) if fixed[k] and level[k] == 'none'])}")
     return FusionResult(
         frames, t, T_abs, has_abs, inv_T(X), cov, flag, level, lam, source, reasons, decided, scores, thr,
-        decisions, rounds, converged, ov_doc, notes, edges_rejected, edges_restored,
+        decisions, rounds, converged, ov_doc, notes, edges_rejected, edges_restored, anchor_list,
     )
+
+
+def _anchor(anchors, params: FusionParams, frames, X, T_abs, has_abs, level, ei, ej, notes: list[str], make_graph):
+    """Depth anchors for the frames the graph barely observes, then one more solve (see :func:`fuse`).
+
+    Each frame is aligned from its fused pose and from its absolute prior (``T_abs``), keeping
+    the better fit. ``make_graph()`` builds the graph of the final levels. Returns the anchors tried and the
+    solve and its graph (None, None when no anchor is used).
+    """
+    from dynopets.fusion.anchors import check_model_frame
+
+    ap = params.anchors
+    if not anchors.available:
+        notes.append("depth anchors off: the session has no masks")
+        return [], None, None
+    n = len(frames)
+    covered = np.zeros(n, bool)
+    covered[np.searchsorted(frames, ei)] = True
+    covered[np.searchsorted(frames, ej)] = True
+    reliable = np.array([lv == "reliable" for lv in level]) & has_abs
+    cand = ~covered | (~reliable if ap.frames == "uncovered_or_unreliable" else False)
+    if not cand.any():
+        return [], None, None
+    T_now = inv_T(X)
+    ok, note = check_model_frame(anchors, frames[reliable & covered], T_now[reliable & covered], ap.check_frames)
+    if note:
+        notes.append(note)
+    if not ok:
+        return [], None, None
+    tried = [anchors.align(int(frames[k]), T_now[k], T_abs[k] if has_abs[k] else None) for k in np.flatnonzero(cand)]
+    used = [a for a in tried if a.used]
+    notes.append(f"depth anchors: {len(used)} of {len(tried)} frames the graph barely observes "
+                 f"({int((~covered).sum())} in no relative edge) aligned to their masked depth and anchored")
+    if not used:
+        return tried, None, None
+    g = make_graph()
+    add_priors(g, np.array([a.frame for a in used]), np.stack([a.T_c2o for a in used]), np.stack([a.info for a in used]),
+               ap.robust_kernel, ap.robust_k)
+    return tried, solve(g, frames, X, params.lm), g

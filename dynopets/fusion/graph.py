@@ -194,6 +194,35 @@ def build_graph(
     return g
 
 
+def add_priors(
+    graph: gtsam.NonlinearFactorGraph, keys: NDArray[np.int64], X: NDArray[np.float64], info: NDArray[np.float64],
+    kernel: str, k: float,
+) -> gtsam.NonlinearFactorGraph:
+    """Append prior factors (e.g. depth anchors) to ``graph``, in place.
+
+    Parameters
+    ----------
+    graph : gtsam.NonlinearFactorGraph
+    keys : ndarray of int, shape (M,)
+        Node keys (frame indices).
+    X : ndarray, shape (M, 4, 4)
+        Prior node values ``T_c2o``.
+    info : ndarray, shape (M, 6, 6)
+        Information in the node tangent ``[omega, v]``.
+    kernel : {'none', 'huber', 'cauchy'}
+    k : float
+        Kernel width.
+
+    Returns
+    -------
+    graph : gtsam.NonlinearFactorGraph
+        The same object.
+    """
+    for f, x, L in zip(keys, X, info):
+        graph.add(gtsam.PriorFactorPose3(int(f), gtsam.Pose3(x), _noise(L, kernel, k)))
+    return graph
+
+
 def values_from(frames: NDArray[np.int64], X: NDArray[np.float64]) -> gtsam.Values:
     """``gtsam.Values`` holding ``Pose3(X[k])`` at key ``frames[k]``."""
     v = gtsam.Values()

@@ -4,12 +4,13 @@
 
 * ``fused_T_o2c.tum`` - fused trajectory (TUM ``t tx ty tz qx qy qz qw``, ``T_o2c``, metres);
 * ``fusion_frames.csv`` - per frame: input flag, final weight level and information, who
-  decided it and why, and the scores (mm, deg, px);
+  decided it and why, the scores (mm, deg, px), and the depth anchor where one was tried
+  (``used`` or why not, its correction of the fused pose in mm / deg, ICP fitness and RMSE);
 * ``fusion_cov.npz`` - ``frame_index`` (N,), ``t`` (N,), ``cov`` (N, 6, 6) marginal
   covariance in ``[omega, v]`` of the left camera-frame perturbation of ``T_o2c``
   (= GTSAM node tangent of ``X = T_c2o``), rad^2 / m^2;
 * ``fusion_report.json`` - rounds (LM iterations, errors), final error, thresholds,
-  counts, every decision with its reasons, overrides (file, sha256, frames), inputs.
+  counts, every decision with its reasons, the depth anchors (tried, used, why not), overrides (file, sha256, frames), inputs.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ FRAMES_CSV_COLUMNS = [
     "residual_mm", "residual_deg", "residual_whitened", "chain_mm", "chain_deg", "chain_support",
     "chain_sigma_mm", "chain_sigma_deg",
     "box_px", "box_support", "reasons",
+    "anchor", "anchor_mm", "anchor_deg", "anchor_fitness", "anchor_rmse_mm",
 ]
 
 
@@ -53,8 +55,13 @@ def frames_csv_text(r: FusionResult) -> str:
     """The per-frame table as CSV text (reasons quoted)."""
     s = r.scores
     lines = [",".join(FRAMES_CSV_COLUMNS)]
+    anchor = {a.frame: a for a in r.anchors}
     for k in range(len(r.frame_index)):
         why = r.reasons[k].replace('"', "'")
+        a = anchor.get(int(r.frame_index[k]))
+        acol = ['""', "", "", "", ""] if a is None else [
+            '"used"' if a.used else '"' + ("not used: " + a.reason).replace('"', "'") + '"',
+            _num(a.correction_mm), _num(a.correction_deg), _num(a.fitness), _num(a.rmse_mm)]
         lines.append(",".join([
             str(int(r.frame_index[k])), f"{r.t[k]:.9f}", r.input_flag[k], r.level[k], f"{r.information[k]:.6g}",
             r.source[k], str(int(r.decided_round[k])),
@@ -62,7 +69,7 @@ def frames_csv_text(r: FusionResult) -> str:
             _num(s.chain_mm[k]), _num(s.chain_deg[k]), _num(s.chain_support[k], "{:.0f}"),
             _num(np.nan if s.chain_sigma_mm is None else s.chain_sigma_mm[k]),
             _num(np.nan if s.chain_sigma_deg is None else s.chain_sigma_deg[k]),
-            _num(s.box_px[k]), _num(s.box_support[k], "{:.0f}"), f'"{why}"',
+            _num(s.box_px[k]), _num(s.box_support[k], "{:.0f}"), f'"{why}"', *acol,
         ]))
     return "\n".join(lines) + "\n"
 
@@ -87,6 +94,12 @@ def report_dict(r: FusionResult, params: Section | None = None, inputs: dict | N
         "source_counts": {s: int(sum(1 for x in r.source if x == s)) for s in src},
         "overrides": r.overrides,
         "decisions": r.decisions,
+        "depth_anchors": {
+            "tried": len(r.anchors),
+            "used": int(sum(a.used for a in r.anchors)),
+            "frames_used": [a.frame for a in r.anchors if a.used],
+            "not_used": [{"frame": a.frame, "reason": a.reason} for a in r.anchors if not a.used],
+        },
         "n_edges_rejected": len(r.edges_rejected),
         "edges_rejected": r.edges_rejected,
         "edges_restored": r.edges_restored,

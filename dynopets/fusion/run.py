@@ -46,7 +46,8 @@ def fuse_files(
         ``overrides_path`` is None, ``SESSION/overrides.yaml`` if it exists.
     overrides_path : path, optional
     model : path, optional
-        Canonical mesh (frame o, metres) whose tight box drives the box criterion.
+        Canonical mesh (frame o, metres) whose tight box drives the box criterion; with ``session``
+        (and ``params.anchors.enabled``) also the depth anchors' registration target.
     box_size : (float, float, float), optional
         Box sizes (m), centred at the origin, instead of ``model``.
     use_mask_flags : bool
@@ -91,7 +92,13 @@ def fuse_files(
     sym = None
     if symmetry is not None:
         sym = SymmetryGroup.from_models_info(symmetry, obj_id)
-    res = fuse(ap, edges, params, K=K, box_corners_o=corners, overrides=ov, mask_flags=mflags, progress=progress, sym=sym)
+    anchors = None
+    if params.anchors.enabled and session is not None and model is not None:
+        from dynopets.fusion.anchors import DepthAnchors
+
+        anchors = DepthAnchors(session, model, params.anchors)
+    res = fuse(ap, edges, params, K=K, box_corners_o=corners, overrides=ov, mask_flags=mflags, progress=progress, sym=sym,
+               anchors=anchors)
     # file names and contents, not locations: the report is byte-identical wherever the inputs live
     inputs = {"abs": {"path": Path(abs_path).name, "sha256": file_sha256(abs_path)}}
     for name, f in (("flags", flags_path), ("edges", edges_path), ("model", model), ("overrides", overrides_path),
