@@ -451,6 +451,7 @@ fusion:
     enabled: true
     frames: uncovered_or_unreliable   # uncovered (no relative edge) | uncovered_or_unreliable (also down-weighted priors)
     information_scale: 0.1    # of J^T J / sigma^2: one depth image's points are not independent
+    use_rotation: true        # false: the anchor informs the object's position only (rotation marginalised out)
     min_eigenvalue: 1.0       # floor of the information's eigenvalues (unconstrained directions, e.g. a can's axis)
     robust_kernel: cauchy
     robust_k: 5.0
@@ -471,6 +472,8 @@ fusion:
     max_correction_mm: 20.0
     max_correction_deg: 10.0
     check_frames: 8           # reliable frames aligned first; most failing = model not in the poses' frame: no anchors
+    witness: true             # a reliable prior blamed only by chain/residual stays when its depth corroborates it
+    witness_fraction: 0.75    # corroborated = depth moves the prior by <= this fraction of the criterion's threshold
   masks:
     binary_threshold: 0
     min_area_px: 20

@@ -159,7 +159,9 @@ class _TruthAnchors:
         noise = make_T(so3_exp(np.radians(0.1) * self.rng.normal(size=3)), 0.0003 * self.rng.normal(size=3))
         X = inv_T(noise @ self.T[frame])
         info = np.diag([1 / np.radians(0.2) ** 2] * 3 + [1 / 0.0005**2] * 3)
-        return Anchor(int(frame), X, info if self.used else np.zeros((6, 6)), 200, 1.0, 1.0, 1.0, 0.1, self.used,
+        D = T_o2c @ X  # initial pose relative to the anchored one
+        mm, deg = float(np.linalg.norm(inv_T(X)[:3, 3] - T_o2c[:3, 3]) * 1e3), float(np.degrees(np.arccos(np.clip((np.trace(D[:3, :3]) - 1) / 2, -1, 1))))
+        return Anchor(int(frame), X, info if self.used else np.zeros((6, 6)), 200, 1.0, 1.0, mm, deg, self.used,
                       "" if self.used else "gated")
 
 
@@ -196,3 +198,30 @@ def test_anchors_correct_a_burst_the_graph_does_not_observe():
     # anchors that fail their gates change nothing
     off = fuse(ap, edges, params, K=pr.K, box_corners_o=pr.corners, anchors=_TruthAnchors(pr.T_o2c_true, used=False))
     assert np.allclose(off.T_o2c_fused, plain.T_o2c_fused, atol=1e-12)
+
+
+def test_depth_witness_keeps_a_good_prior_that_wrong_edges_blame_and_not_a_bad_one():
+    pr = make_problem(n=120, seed=5, n_bursts=0, outlier_rate=0.0)
+    e = pr.edges
+    Z = e.Z.copy()
+    good, bad = 60, 90
+    turn = make_T(so3_exp([np.radians(4.0), 0, 0]), [0, 0, 0])
+    # every edge of frame 60 says it is turned 4 deg (Z_ij = inv(X_i) X_j): its chain disagrees with its good prior
+    for k in np.flatnonzero(e.j == good):
+        Z[k] = Z[k] @ turn
+    for k in np.flatnonzero(e.i == good):
+        Z[k] = inv_T(turn) @ Z[k]
+    edges = RelativeEdges(e.i, e.j, Z, e.info, e.n_inliers, e.rmse, list(e.reason))
+    T_abs = pr.abs_poses.T_o2c.copy()
+    T_abs[bad] = make_T(np.eye(3), [0, 0, 0.012]) @ pr.T_o2c_true[bad]  # a wrong prior 12 mm along the view ray (the box hardly moves)
+    ap = type(pr.abs_poses)(pr.abs_poses.frame_index, pr.abs_poses.t, T_abs, list(pr.abs_poses.flags), "synthetic")
+    params = P.model_copy(update={"graph": P.graph.model_copy(update={"motion_edges": False})})
+    plain = fuse(ap, edges, params, K=pr.K, box_corners_o=pr.corners)
+    assert plain.level[good] != "reliable" and plain.level[bad] != "reliable"  # the chain blames both
+    wit = fuse(ap, edges, params, K=pr.K, box_corners_o=pr.corners, anchors=_TruthAnchors(pr.T_o2c_true))
+    rec = {d["frame"]: d for d in wit.decisions if d.get("source") == "depth_witness"}
+    assert rec[good]["corroborated"] and wit.level[good] == "reliable"
+    assert not rec[bad]["corroborated"] and wit.level[bad] != "reliable"
+    e0, _ = pose_errors(plain.T_o2c_fused, pr.T_o2c_true)
+    e1, _ = pose_errors(wit.T_o2c_fused, pr.T_o2c_true)
+    assert e1[good] <= e0[good] + 0.2

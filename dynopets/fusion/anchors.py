@@ -39,7 +39,8 @@ from numpy.typing import NDArray
 from dynopets.absolute.cloud import Camera, downsample, masked_cloud
 from dynopets.absolute.ekf import exp3
 from dynopets.absolute.model import ModelCloud, load_model_cloud
-from dynopets.fusion.config import AnchorParams
+from dynopets.fusion.config import AnchorParams, FusionParams
+from dynopets.fusion.graph import add_priors, solve
 from dynopets.geometry.se3 import adjoint, inv_T, rot_angle_deg
 
 Array = NDArray[np.float64]
@@ -201,6 +202,41 @@ def node_information(H: Array, T_c2o: Array, scale: float, min_eig: float) -> Ar
     return (V * np.maximum(w, min_eig)) @ V.T
 
 
+def position_information(L: Array, T_o2c: Array, min_eig: float) -> Array:
+    """Keep only what an anchor says about the object's position: its rotation is marginalised out.
+
+    With the node tangent ``xi = [omega, v]`` (``T_true = Exp(xi) T_o2c`` about the camera origin),
+    the object origin ``p`` moves by ``dp = v + omega x p``; in the coordinates ``[omega, dp]``,
+    ``xi = M [omega; dp]`` with ``M = [[I, 0], [skew(p), I]]``. The information ``M^T L M`` is
+    reduced to ``dp`` by the Schur complement (the rotation treated as unknown) and mapped back:
+    ``M^-T diag(0, S) M^-1``, eigenvalues floored at ``min_eig``.
+
+    Parameters
+    ----------
+    L : ndarray, shape (6, 6)
+        Node-tangent information.
+    T_o2c : ndarray, shape (4, 4)
+        The pose it was computed at.
+    min_eig : float
+
+    Returns
+    -------
+    info : ndarray, shape (6, 6)
+    """
+    from dynopets.geometry.se3 import skew
+
+    M = np.eye(6)
+    M[3:, :3] = skew(T_o2c[:3, 3])
+    Lp = M.T @ L @ M
+    S = Lp[3:, 3:] - Lp[3:, :3] @ np.linalg.solve(Lp[:3, :3], Lp[:3, 3:])
+    Mi = np.linalg.inv(M)
+    B = np.zeros((6, 6))
+    B[3:, 3:] = 0.5 * (S + S.T)
+    out = Mi.T @ B @ Mi
+    w, V = np.linalg.eigh(0.5 * (out + out.T))
+    return (V * np.maximum(w, min_eig)) @ V.T
+
+
 class DepthAnchors:
     """Aligns the model to a session's masked depth (callable by :func:`dynopets.fusion.fuse.fuse`).
 
@@ -271,7 +307,10 @@ class DepthAnchors:
                 best = (X, fitness, H, sigma2)
         X, fitness, H, sigma2 = best
         D = inv_T(X0) @ X
-        a = Anchor(int(frame), X, node_information(H, X, p.information_scale, p.min_eigenvalue), len(pts), fitness,
+        info = node_information(H, X, p.information_scale, p.min_eigenvalue)
+        if not p.use_rotation:
+            info = position_information(info, inv_T(X), p.min_eigenvalue)
+        a = Anchor(int(frame), X, info, len(pts), fitness,
                    float(np.sqrt(sigma2) * 1e3) if np.isfinite(sigma2) else float("nan"),
                    float(np.linalg.norm(inv_T(X)[:3, 3] - T_o2c[:3, 3]) * 1e3), float(rot_angle_deg(D[:3, :3])), True, "")
         why = []
@@ -320,3 +359,86 @@ def check_model_frame(source: DepthAnchors, frames: NDArray[np.int64], T_o2c: Ar
         return False, ("depth anchors off: the model does not fit the depth at frames the fusion trusts (" + text +
                        "); is the model in the poses' frame?")
     return True, "depth anchor check: " + text
+
+
+def anchor_unobserved(anchors: "DepthAnchors", params: FusionParams, frames, X, T_abs, has_abs, level, ei, ej, notes: list[str], make_graph):
+    """Depth anchors for the frames the graph barely observes, then one more solve (called by :func:`dynopets.fusion.fuse.fuse`).
+
+    ``frames`` (N,), ``X`` (N, 4, 4) node values ``T_c2o`` after the reliability's fixed point,
+    ``T_abs`` (N, 4, 4) absolute priors ``T_o2c``, ``has_abs`` (N,), ``level`` the final weight
+    levels, ``ei, ej`` the relative edges in the graph; notes are appended to ``notes``.
+
+    Each frame is aligned from its fused pose and from its absolute prior (``T_abs``), keeping
+    the better fit. ``make_graph()`` builds the graph of the final levels. Returns the anchors tried and the
+    solve and its graph (None, None when no anchor is used).
+    """
+    ap = params.anchors
+    if not anchors.available:
+        notes.append("depth anchors off: the session has no masks")
+        return [], None, None
+    n = len(frames)
+    covered = np.zeros(n, bool)
+    covered[np.searchsorted(frames, ei)] = True
+    covered[np.searchsorted(frames, ej)] = True
+    reliable = np.array([lv == "reliable" for lv in level]) & has_abs
+    cand = ~covered | (~reliable if ap.frames == "uncovered_or_unreliable" else False)
+    if not cand.any():
+        return [], None, None
+    T_now = inv_T(X)
+    ok, note = check_model_frame(anchors, frames[reliable & covered], T_now[reliable & covered], ap.check_frames)
+    if note:
+        notes.append(note)
+    if not ok:
+        return [], None, None
+    tried = [anchors.align(int(frames[k]), T_now[k], T_abs[k] if has_abs[k] else None) for k in np.flatnonzero(cand)]
+    used = [a for a in tried if a.used]
+    notes.append(f"depth anchors: {len(used)} of {len(tried)} frames the graph barely observes "
+                 f"({int((~covered).sum())} in no relative edge) aligned to their masked depth and anchored")
+    if not used:
+        return tried, None, None
+    g = make_graph()
+    add_priors(g, np.array([a.frame for a in used]), np.stack([a.T_c2o for a in used]), np.stack([a.info for a in used]),
+               ap.robust_kernel, ap.robust_k)
+    return tried, solve(g, frames, X, params.lm), g
+
+
+def depth_witness(
+    source: DepthAnchors, p: AnchorParams, frame: int, T_prior: Array, T_fused: Array, reasons: list[dict],
+) -> tuple[bool, dict]:
+    """Does the frame's depth corroborate an absolute prior the chain or residual criterion blames?
+
+    The prior is aligned to the frame's masked depth (from the prior and from the fused pose,
+    :meth:`DepthAnchors.align`). It is corroborated when the alignment passes its gates and
+    moves the prior by at most ``witness_fraction`` of the smallest threshold the blaming
+    criteria applied (mm and deg). Wrong relative edges (few tracks, a hand) then cannot push
+    a prior the depth confirms out of the graph.
+
+    Parameters
+    ----------
+    source : DepthAnchors
+    p : AnchorParams
+    frame : int
+    T_prior, T_fused : ndarray, shape (4, 4)
+        The absolute prior and the current fused pose, ``T_o2c``.
+    reasons : list of dict
+        The criteria that fired (:func:`dynopets.fusion.reliability.decide`), with ``threshold_mm`` /
+        ``threshold_deg``.
+
+    Returns
+    -------
+    corroborated : bool
+    record : dict
+        Frame, correction, gates and the criteria overruled (for the report's decisions).
+    """
+    a = source.align(frame, T_prior, T_fused)
+    g_mm = p.witness_fraction * min(r.get("threshold_mm", np.inf) for r in reasons)
+    g_deg = p.witness_fraction * min(r.get("threshold_deg", np.inf) for r in reasons)
+    ok = bool(a.used and a.correction_mm <= g_mm and a.correction_deg <= g_deg)
+    rec = {"frame": int(frame), "source": "depth_witness", "corroborated": ok,
+           "correction_mm": round(a.correction_mm, 4) if np.isfinite(a.correction_mm) else None,
+           "correction_deg": round(a.correction_deg, 4) if np.isfinite(a.correction_deg) else None,
+           "gate_mm": round(float(g_mm), 4), "gate_deg": round(float(g_deg), 4),
+           "criteria": [r["criterion"] for r in reasons]}
+    if not a.used:
+        rec["anchor"] = a.reason
+    return ok, rec

@@ -129,6 +129,8 @@ class AnchorParams(Section):
     )
     information_scale: float = Field(
         0.1, gt=0, description="scale of J^T J / sigma^2 (the points of one depth image are not independent measurements)")
+    use_rotation: bool = Field(
+        True, description="false: the anchor informs the object's position only (its rotation marginalised out)")
     min_eigenvalue: float = Field(1.0, gt=0, description="floor of the anchor information's eigenvalues (1/rad^2, 1/m^2)")
     robust_kernel: Literal["none", "huber", "cauchy"] = Field("cauchy", description="robust kernel on anchor priors")
     robust_k: float = Field(5.0, gt=0, description="kernel width (whitened units of a 6-dof factor)")
@@ -152,6 +154,14 @@ class AnchorParams(Section):
     max_correction_mm: float = Field(20.0, gt=0, description="a larger move from the fused pose is another basin, not a refinement")
     max_correction_deg: float = Field(10.0, gt=0)
     check_frames: int = Field(8, ge=0, description="reliable frames aligned first: if most fail the gates, no anchors (model frame check)")
+    witness: bool = Field(
+        True, description="a reliable prior that only the chain or residual criterion blames is kept when its own depth "
+        "corroborates it (anchors.depth_witness)",
+    )
+    witness_fraction: float = Field(
+        0.75, gt=0, description="corroborated = the depth alignment moves the prior by at most this fraction of the blaming "
+        "criterion's threshold (mm and deg)",
+    )
 
 
 class FusionParams(Section):

@@ -17,8 +17,9 @@ from numpy.typing import NDArray
 from dynopets.fusion.config import FusionParams
 from dynopets.fusion.edgecheck import screen_session
 from dynopets.fusion.errors import FusionError
+from dynopets.fusion.anchors import anchor_unobserved, depth_witness
 from dynopets.fusion.graph import (
-    add_priors, build_graph, check_constrained, frame_ranges, initial_values, marginal_covariances, prior_information, solve,
+    build_graph, check_constrained, frame_ranges, initial_values, marginal_covariances, prior_information, solve,
 )
 from dynopets.fusion.inputs import AbsolutePoses
 from dynopets.fusion.overrides import LoadedOverrides, resolve_overrides
@@ -163,7 +164,8 @@ def fuse(
     anchors : DepthAnchors, optional
         With ``params.anchors.enabled``: after the reliability's fixed point, the frames the graph
         barely observes are aligned to their masked depth and anchored (one more solve; see
-        :mod:`dynopets.fusion.anchors`).
+        :mod:`dynopets.fusion.anchors`); with ``anchors.witness`` a reliable prior blamed only by the
+        chain or residual criterion stays reliable when its depth corroborates it.
 
     Returns
     -------
@@ -274,6 +276,22 @@ def fuse(
         return build_graph(frames, X_abs, node_info, lam > 0, np.r_[ei, mot.i[m]], np.r_[ej, mot.j[m]],
                            np.concatenate([Z, mot.Z[m]]), np.concatenate([L, mot.info[m]]), gp)
 
+    use_witness = bool(anchors is not None and params.anchors.enabled and params.anchors.witness and rp.enabled
+                       and anchors.available)
+    witnessed = np.zeros(n, bool)
+
+    def _witnessed(k: int, rnd: int) -> bool:
+        """A reliable prior blamed only by chain/residual, corroborated by its depth: the decision is dropped."""
+        if level[k] != "reliable" or any(r["criterion"] not in ("chain", "residual") for r in why[k]):
+            return False
+        if witnessed[k]:
+            return True
+        ok, rec = depth_witness(anchors, params.anchors, int(frames[k]), T_abs[k], inv_T(X[k]), why[k])
+        rec["round"] = rnd
+        decisions.append(rec)
+        witnessed[k] = ok
+        return ok
+
     X_abs = inv_T(T_abs)
     X = initial_values(frames, X_abs, has_abs, ei, ej, Z)
     if rp.enabled:
@@ -320,6 +338,8 @@ def fuse(
             sev, why = decide(scores, thr, cand, rp)
             new = np.where(sev >= rp.severe_factor, "outlier", np.where(sev > 0, "unreliable", ""))
             changed = [k for k in range(n) if new[k] and RANK[new[k]] > RANK[level[k]]]
+            if use_witness:
+                changed = [k for k in changed if not _witnessed(k, rnd)]
             for k in changed:
                 level[k], source[k], decided[k] = str(new[k]), "auto", rnd
                 custom_info[k] = np.nan  # an automatic decision sets the level's own information
@@ -362,7 +382,7 @@ def fuse(
     anchor_list: list = []
     if anchors is not None and params.anchors.enabled:
         lam = lam_now()
-        anchor_list, res_a, g_a = _anchor(anchors, params, frames, X, T_abs, has_abs, level, ei, ej, notes,
+        anchor_list, res_a, g_a = anchor_unobserved(anchors, params, frames, X, T_abs, has_abs, level, ei, ej, notes,
                                      lambda: graph_now(prior_information(T_abs, lam, gp.prior_frame), lam))
         if res_a is not None:
             res, g = res_a, g_a
@@ -383,41 +403,3 @@ def fuse(
         decisions, rounds, converged, ov_doc, notes, edges_rejected, edges_restored, anchor_list,
     )
 
-
-def _anchor(anchors, params: FusionParams, frames, X, T_abs, has_abs, level, ei, ej, notes: list[str], make_graph):
-    """Depth anchors for the frames the graph barely observes, then one more solve (see :func:`fuse`).
-
-    Each frame is aligned from its fused pose and from its absolute prior (``T_abs``), keeping
-    the better fit. ``make_graph()`` builds the graph of the final levels. Returns the anchors tried and the
-    solve and its graph (None, None when no anchor is used).
-    """
-    from dynopets.fusion.anchors import check_model_frame
-
-    ap = params.anchors
-    if not anchors.available:
-        notes.append("depth anchors off: the session has no masks")
-        return [], None, None
-    n = len(frames)
-    covered = np.zeros(n, bool)
-    covered[np.searchsorted(frames, ei)] = True
-    covered[np.searchsorted(frames, ej)] = True
-    reliable = np.array([lv == "reliable" for lv in level]) & has_abs
-    cand = ~covered | (~reliable if ap.frames == "uncovered_or_unreliable" else False)
-    if not cand.any():
-        return [], None, None
-    T_now = inv_T(X)
-    ok, note = check_model_frame(anchors, frames[reliable & covered], T_now[reliable & covered], ap.check_frames)
-    if note:
-        notes.append(note)
-    if not ok:
-        return [], None, None
-    tried = [anchors.align(int(frames[k]), T_now[k], T_abs[k] if has_abs[k] else None) for k in np.flatnonzero(cand)]
-    used = [a for a in tried if a.used]
-    notes.append(f"depth anchors: {len(used)} of {len(tried)} frames the graph barely observes "
-                 f"({int((~covered).sum())} in no relative edge) aligned to their masked depth and anchored")
-    if not used:
-        return tried, None, None
-    g = make_graph()
-    add_priors(g, np.array([a.frame for a in used]), np.stack([a.T_c2o for a in used]), np.stack([a.info for a in used]),
-               ap.robust_kernel, ap.robust_k)
-    return tried, solve(g, frames, X, params.lm), g
