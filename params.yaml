@@ -466,6 +466,7 @@ fusion:
     depth_min_m: 0.1
     depth_max_m: 3.0
     mask_erode_px: 2
+    max_depth_pixels: 80000   # larger depth images: every s-th pixel (640x480 -> every 2nd) before back-projection
     min_points: 40
     min_fitness: 0.8
     max_rmse_mm: 4.0

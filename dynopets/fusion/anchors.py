@@ -21,9 +21,9 @@ information is ``Ad(X)^T H Ad(X)``. Directions the surface does not constrain (t
 can, the axis of a mug whose handle is hidden) get (nearly) zero information, as they should;
 eigenvalues are floored at ``min_eigenvalue`` so that LM's linear systems stay determinate.
 
-Gates: enough scene points, ICP fitness and RMSE, and a correction from the fused pose no
-larger than ``max_correction_mm`` / ``max_correction_deg`` (a larger one is another basin of
-the cost, not a refinement). Before anchoring anything, ``check_frames`` reliable frames are
+Gates: enough scene points, ICP fitness and RMSE, and a correction from the fused pose no larger than
+``max_correction_mm`` / ``max_correction_deg`` (a larger one is another basin of the cost, not a
+refinement). Before anchoring anything, ``check_frames`` reliable frames are
 aligned the same way: if their median correction exceeds the gates, the model is not in the
 poses' frame (or the depth does not see it) and no anchor is used, with a note.
 """
@@ -261,6 +261,21 @@ class DepthAnchors:
         self.cam_c = Camera(sen.rgb.K, np.asarray(sen.rgb.distortion), sen.rgb.width, sen.rgb.height)
         self.cam_d = Camera(sen.depth.K, np.asarray(sen.depth.distortion), sen.depth.width, sen.depth.height)
 
+    def _strided(self, depth: NDArray[np.float32]) -> tuple[NDArray[np.float32], Camera]:
+        """Every s-th depth pixel (s from ``max_depth_pixels``) and the matching intrinsics.
+
+        Pixel ``(u', v')`` of the strided image is pixel ``(s u', s v')``, so ``f' = f / s`` and
+        ``c' = c / s`` exactly (distortion acts on normalised coordinates and is unchanged). The
+        4 mm voxels hold several pixels at 640x480 either way.
+        """
+        h, w = depth.shape
+        s = max(1, int(np.ceil(np.sqrt(h * w / self.p.max_depth_pixels))))
+        if s == 1:
+            return depth, self.cam_d
+        K = self.cam_d.K.copy()
+        K[:2] /= s
+        return depth[::s, ::s], Camera(K, self.cam_d.dist, (w + s - 1) // s, (h + s - 1) // s)
+
     @property
     def available(self) -> bool:
         """False when the session has no masks (nothing says which depth is the object)."""
@@ -291,8 +306,8 @@ class DepthAnchors:
         mask = self.s.mask(i)
         pts = np.zeros((0, 3))
         if mask is not None and mask.any():
-            pts, _ = masked_cloud(self.s.depth(i), self.cam_d, self.s.T_d2c, self.cam_c, mask, None, p.depth_min_m, p.depth_max_m,
-                                  p.mask_erode_px)
+            depth, cam_d = self._strided(self.s.depth(i))
+            pts, _ = masked_cloud(depth, cam_d, self.s.T_d2c, self.cam_c, mask, None, p.depth_min_m, p.depth_max_m, p.mask_erode_px)
             pts, _ = downsample(pts, None, p.voxel_m)
         nothing = Anchor(int(frame), X0, np.zeros((6, 6)), len(pts), 0.0, float("nan"), float("nan"), float("nan"), False, "")
         if len(pts) < p.min_points:
@@ -355,6 +370,9 @@ def check_model_frame(source: DepthAnchors, frames: NDArray[np.int64], T_o2c: Ar
     used = sum(a.used for a in good)
     text = (f"{len(good)} reliable frames aligned to their depth: median correction {mm:.2f} mm / {deg:.2f} deg, "
             f"{used} pass the gates")
+    fine = [a.rmse_mm for a in good if a.used]
+    if fine:
+        text += f", median RMSE {float(np.median(fine)):.2f} mm"
     if 2 * used < len(good):
         return False, ("depth anchors off: the model does not fit the depth at frames the fusion trusts (" + text +
                        "); is the model in the poses' frame?")

@@ -148,6 +148,9 @@ class AnchorParams(Section):
     depth_min_m: float = Field(0.1, ge=0)
     depth_max_m: float = Field(3.0, gt=0)
     mask_erode_px: int = Field(2, ge=0, description="mask erosion before taking depth (mixed-depth silhouette pixels)")
+    max_depth_pixels: int = Field(
+        80000, ge=1000, description="larger depth images are sampled every s-th pixel (s = ceil(sqrt(pixels / this))) before "
+        "back-projection: 640x480 -> every 2nd; the scene voxels hold several pixels either way")
     min_points: int = Field(40, ge=6, description="fewer masked depth points: no anchor")
     min_fitness: float = Field(0.8, ge=0, le=1, description="ICP inlier fraction below which the anchor is not used")
     max_rmse_mm: float = Field(4.0, gt=0, description="point-to-plane RMS residual above which the anchor is not used")
