@@ -462,6 +462,7 @@ fusion:
     degenerate_ratio: 0.1     # no ICP step along directions this much weaker than the best (a cylinder's axis)
     model_points: 20000
     model_voxel_m: 0.002
+    grid_cell_m: 0.002        # nearest-point lookup grid cell (m); 3 mm lost accuracy on the mug
     seed: 0
     depth_min_m: 0.1
     depth_max_m: 3.0

@@ -154,6 +154,9 @@ class _TruthAnchors:
         self.T, self.used, self.rng, self.asked = T_true, used, np.random.default_rng(seed), []
         self.p = P.anchors
 
+    def align_all(self, frames, T, T_alt):
+        return [self.align(f, t, a) for f, t, a in zip(frames, T, T_alt)]
+
     def align(self, frame, T_o2c, T_o2c_alt=None):
         self.asked.append(int(frame))
         noise = make_T(so3_exp(np.radians(0.1) * self.rng.normal(size=3)), 0.0003 * self.rng.normal(size=3))

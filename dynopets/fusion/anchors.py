@@ -255,8 +255,9 @@ class DepthAnchors:
         self.s = Session(session)
         self.p = params
         self.row = {int(f): r for r, f in enumerate(self.s.frame_ids)}
-        self.model = load_model_cloud(model_path, params.model_points, params.model_voxel_m, params.seed, params.model_voxel_m,
-                                      3 * params.max_dist_factor * params.voxel_m)
+        # nearest-point grid: cells of grid_cell_m, reaching the ICP's widest correspondence distance
+        self.model = load_model_cloud(model_path, params.model_points, params.model_voxel_m, params.seed, params.grid_cell_m,
+                                      2 * params.max_dist_factor * params.voxel_m)
         sen = self.s.meta.sensor
         self.cam_c = Camera(sen.rgb.K, np.asarray(sen.rgb.distortion), sen.rgb.width, sen.rgb.height)
         self.cam_d = Camera(sen.depth.K, np.asarray(sen.depth.distortion), sen.depth.width, sen.depth.height)
@@ -281,7 +282,26 @@ class DepthAnchors:
         """False when the session has no masks (nothing says which depth is the object)."""
         return self.s.meta.masks is not None
 
-    def align(self, frame: int, T_o2c: Array, T_o2c_alt: Array | None = None) -> Anchor:
+    def images(self, frame: int) -> tuple[NDArray[np.float32], NDArray[np.bool_] | None]:
+        """Depth (m, depth camera) and mask of a frame, as :meth:`align` reads them (for prefetching)."""
+        i = self.row[int(frame)]
+        return self.s.depth(i), self.s.mask(i)
+
+    def align_all(self, frames: list[int], T_o2c: list[Array], T_o2c_alt: list[Array | None]) -> list[Anchor]:
+        """:meth:`align` over many frames, reading the next frame's images in a thread meanwhile."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        out: list[Anchor] = []
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            nxt = pool.submit(self.images, frames[0]) if frames else None
+            for k, f in enumerate(frames):
+                img = nxt.result()
+                nxt = pool.submit(self.images, frames[k + 1]) if k + 1 < len(frames) else None
+                out.append(self.align(f, T_o2c[k], T_o2c_alt[k], img))
+        return out
+
+    def align(self, frame: int, T_o2c: Array, T_o2c_alt: Array | None = None,
+              images: tuple[NDArray[np.float32], NDArray[np.bool_] | None] | None = None) -> Anchor:
         """Align frame ``frame`` starting from ``T_o2c`` (and ``T_o2c_alt``) and apply the gates.
 
         Parameters
@@ -295,6 +315,9 @@ class DepthAnchors:
             RMSE is kept. A fused pose pulled off by wrong relative edges can start the ICP in
             a biased basin along the surface's weak directions; the prior may not.
 
+        images : (depth, mask), optional
+            The frame's images if already read (:meth:`images`).
+
         Returns
         -------
         anchor : Anchor
@@ -302,11 +325,10 @@ class DepthAnchors:
         p = self.p
         T_o2c = np.asarray(T_o2c, dtype=np.float64)
         X0 = inv_T(T_o2c)
-        i = self.row[int(frame)]
-        mask = self.s.mask(i)
+        depth, mask = self.images(frame) if images is None else images
         pts = np.zeros((0, 3))
         if mask is not None and mask.any():
-            depth, cam_d = self._strided(self.s.depth(i))
+            depth, cam_d = self._strided(depth)
             pts, _ = masked_cloud(depth, cam_d, self.s.T_d2c, self.cam_c, mask, None, p.depth_min_m, p.depth_max_m, p.mask_erode_px)
             pts, _ = downsample(pts, None, p.voxel_m)
         nothing = Anchor(int(frame), X0, np.zeros((6, 6)), len(pts), 0.0, float("nan"), float("nan"), float("nan"), False, "")
@@ -315,7 +337,13 @@ class DepthAnchors:
             return nothing
         max_dist = p.max_dist_factor * p.voxel_m
         best = None
-        for S in [X0] + ([] if T_o2c_alt is None else [inv_T(np.asarray(T_o2c_alt, dtype=np.float64))]):
+        starts = [X0]
+        if T_o2c_alt is not None:
+            Ta = np.asarray(T_o2c_alt, dtype=np.float64)
+            if (np.linalg.norm(Ta[:3, 3] - T_o2c[:3, 3]) > 5e-4
+                    or rot_angle_deg((Ta[:3, :3].T @ T_o2c[:3, :3])) > 0.1):  # a distinct second start
+                starts.append(inv_T(Ta))
+        for S in starts:
             X, fitness = align_degeneracy_aware(pts, self.model, S, max_dist, p.iterations, p.voxel_m, p.tolerance, p.degenerate_ratio)
             H, sigma2, _ = alignment_information(pts, self.model, X, max_dist)
             if best is None or (np.isfinite(sigma2) and not sigma2 >= best[3]):
@@ -361,7 +389,7 @@ def check_model_frame(source: DepthAnchors, frames: NDArray[np.int64], T_o2c: Ar
     if n <= 0 or len(frames) == 0:
         return True, ""
     pick = np.unique(np.linspace(0, len(frames) - 1, min(n, len(frames))).round().astype(int))
-    got = [source.align(int(frames[k]), T_o2c[k]) for k in pick]
+    got = source.align_all([int(frames[k]) for k in pick], [T_o2c[k] for k in pick], [None] * len(pick))
     good = [a for a in got if np.isfinite(a.correction_mm)]
     if not good:
         return False, f"depth anchors off: none of {len(got)} check frames with reliable poses has {source.p.min_points} masked depth points"
@@ -408,7 +436,8 @@ def anchor_unobserved(anchors: "DepthAnchors", params: FusionParams, frames, X, 
         notes.append(note)
     if not ok:
         return [], None, None
-    tried = [anchors.align(int(frames[k]), T_now[k], T_abs[k] if has_abs[k] else None) for k in np.flatnonzero(cand)]
+    ks = np.flatnonzero(cand)
+    tried = anchors.align_all([int(frames[k]) for k in ks], [T_now[k] for k in ks], [T_abs[k] if has_abs[k] else None for k in ks])
     used = [a for a in tried if a.used]
     notes.append(f"depth anchors: {len(used)} of {len(tried)} frames the graph barely observes "
                  f"({int((~covered).sum())} in no relative edge) aligned to their masked depth and anchored")

@@ -144,6 +144,9 @@ class AnchorParams(Section):
     )
     model_points: int = Field(20000, ge=100, description="model surface samples before thinning")
     model_voxel_m: float = Field(0.002, gt=0, description="model thinning voxel (m)")
+    grid_cell_m: float = Field(
+        0.002, gt=0, description="cell of the model's nearest-point lookup grid (m); the point found is the nearest up to half "
+        "a cell diagonal, which point-to-plane residuals on the same surface do not feel")
     seed: int = Field(0, description="seed of the model sampling")
     depth_min_m: float = Field(0.1, ge=0)
     depth_max_m: float = Field(3.0, gt=0)
