@@ -475,6 +475,7 @@ fusion:
     max_correction_deg: 10.0
     check_frames: 8           # reliable frames aligned first; most failing = model not in the poses' frame: no anchors
     witness: true             # a reliable prior blamed only by chain/residual stays when its depth corroborates it
+    anchor_witnessed: true    # corroborated priors also get their depth anchor
     witness_fraction: 0.75    # corroborated = depth moves the prior by <= this fraction of the criterion's threshold
   masks:
     binary_threshold: 0

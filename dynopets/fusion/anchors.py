@@ -407,7 +407,8 @@ def check_model_frame(source: DepthAnchors, frames: NDArray[np.int64], T_o2c: Ar
     return True, "depth anchor check: " + text
 
 
-def anchor_unobserved(anchors: "DepthAnchors", params: FusionParams, frames, X, T_abs, has_abs, level, ei, ej, notes: list[str], make_graph):
+def anchor_unobserved(anchors: "DepthAnchors", params: FusionParams, frames, X, T_abs, has_abs, level, ei, ej, notes: list[str], make_graph,
+                      witnessed=None):
     """Depth anchors for the frames the graph barely observes, then one more solve (called by :func:`dynopets.fusion.fuse.fuse`).
 
     ``frames`` (N,), ``X`` (N, 4, 4) node values ``T_c2o`` after the reliability's fixed point,
@@ -428,6 +429,8 @@ def anchor_unobserved(anchors: "DepthAnchors", params: FusionParams, frames, X, 
     covered[np.searchsorted(frames, ej)] = True
     reliable = np.array([lv == "reliable" for lv in level]) & has_abs
     cand = ~covered | (~reliable if ap.frames == "uncovered_or_unreliable" else False)
+    if witnessed is not None and ap.anchor_witnessed:
+        cand |= witnessed  # priors the depth corroborated against the chain: the depth also pulls them
     if not cand.any():
         return [], None, None
     T_now = inv_T(X)

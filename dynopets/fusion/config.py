@@ -164,6 +164,7 @@ class AnchorParams(Section):
         True, description="a reliable prior that only the chain or residual criterion blames is kept when its own depth "
         "corroborates it (anchors.depth_witness)",
     )
+    anchor_witnessed: bool = Field(True, description="corroborated priors also get their depth anchor")
     witness_fraction: float = Field(
         0.75, gt=0, description="corroborated = the depth alignment moves the prior by at most this fraction of the blaming "
         "criterion's threshold (mm and deg)",

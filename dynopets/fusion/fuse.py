@@ -383,7 +383,7 @@ def fuse(
     if anchors is not None and params.anchors.enabled:
         lam = lam_now()
         anchor_list, res_a, g_a = anchor_unobserved(anchors, params, frames, X, T_abs, has_abs, level, ei, ej, notes,
-                                     lambda: graph_now(prior_information(T_abs, lam, gp.prior_frame), lam))
+                                     lambda: graph_now(prior_information(T_abs, lam, gp.prior_frame), lam), witnessed)
         if res_a is not None:
             res, g = res_a, g_a
             X = res.X
