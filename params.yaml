@@ -457,7 +457,7 @@ fusion:
     robust_k: 5.0
     voxel_m: 0.004
     max_dist_factor: 2.5
-    iterations: 30
+    iterations: 15             # 30 gave the same figures on the simulator sessions
     tolerance: 1.0e-06
     degenerate_ratio: 0.1     # no ICP step along directions this much weaker than the best (a cylinder's axis)
     model_points: 20000
@@ -473,6 +473,7 @@ fusion:
     max_rmse_mm: 4.0
     max_correction_mm: 20.0
     max_correction_deg: 10.0
+    workers: 2                # threads aligning anchors (results do not depend on it)
     check_frames: 8           # reliable frames aligned first; most failing = model not in the poses' frame: no anchors
     witness: true             # a reliable prior blamed only by chain/residual stays when its depth corroborates it
     anchor_witnessed: true    # corroborated priors also get their depth anchor

@@ -135,6 +135,18 @@ def test_anchors_pull_perturbed_poses_to_the_truth_on_simulated_depth():
     assert np.median(after) < 1.5e-3 < np.median(before)
 
 
+def test_threads_do_not_change_the_anchors():
+    root, s, T, model = _sim()
+    f = [int(x) for x in s.frame_ids[:8]]
+    T0 = [make_T(np.eye(3), [0.004, -0.002, 0.003]) @ T[k] for k in range(8)]
+    one = DepthAnchors(root, model, P.anchors.model_copy(update={"workers": 1})).align_all(f, T0, [None] * 8)
+    two = DepthAnchors(root, model, P.anchors.model_copy(update={"workers": 2})).align_all(f, T0, T[:8])
+    ref = DepthAnchors(root, model, P.anchors.model_copy(update={"workers": 1})).align_all(f, T0, T[:8])
+    for a, b in zip(two, ref):
+        assert np.array_equal(a.T_c2o, b.T_c2o) and np.array_equal(a.info, b.info) and a.reason == b.reason
+    assert len(one) == 8
+
+
 def test_model_frame_check_refuses_a_model_in_another_frame():
     root, s, T, model = _sim()
     A = DepthAnchors(root, model, P.anchors)

@@ -288,17 +288,18 @@ class DepthAnchors:
         return self.s.depth(i), self.s.mask(i)
 
     def align_all(self, frames: list[int], T_o2c: list[Array], T_o2c_alt: list[Array | None]) -> list[Anchor]:
-        """:meth:`align` over many frames, reading the next frame's images in a thread meanwhile."""
+        """:meth:`align` over many frames, on ``params.workers`` threads (results in input order).
+
+        Each alignment is independent and deterministic, so the result does not depend on the
+        number of threads; image decoding and the larger numpy operations release the GIL.
+        """
         from concurrent.futures import ThreadPoolExecutor
 
-        out: list[Anchor] = []
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            nxt = pool.submit(self.images, frames[0]) if frames else None
-            for k, f in enumerate(frames):
-                img = nxt.result()
-                nxt = pool.submit(self.images, frames[k + 1]) if k + 1 < len(frames) else None
-                out.append(self.align(f, T_o2c[k], T_o2c_alt[k], img))
-        return out
+        if self.p.workers <= 1 or len(frames) < 2:
+            return [self.align(f, T, A) for f, T, A in zip(frames, T_o2c, T_o2c_alt)]
+        self.model.nearest(np.zeros((1, 3)), 0.0)  # build the lookup grid once, before the threads share it
+        with ThreadPoolExecutor(max_workers=self.p.workers) as pool:
+            return list(pool.map(self.align, frames, T_o2c, T_o2c_alt))
 
     def align(self, frame: int, T_o2c: Array, T_o2c_alt: Array | None = None,
               images: tuple[NDArray[np.float32], NDArray[np.bool_] | None] | None = None) -> Anchor:

@@ -136,7 +136,7 @@ class AnchorParams(Section):
     robust_k: float = Field(5.0, gt=0, description="kernel width (whitened units of a 6-dof factor)")
     voxel_m: float = Field(0.004, gt=0, description="scene voxel (m); also the ICP's Huber scale")
     max_dist_factor: float = Field(2.5, gt=0, description="ICP correspondence distance, in voxels (twice this in the first half)")
-    iterations: int = Field(30, ge=1)
+    iterations: int = Field(15, ge=1)
     tolerance: float = Field(1e-6, gt=0, description="ICP stops when the update is below this (m; rotations times the model radius)")
     degenerate_ratio: float = Field(
         0.1, gt=0, lt=1, description="ICP takes no step along directions whose normal-matrix eigenvalue (rotations scaled by the "
@@ -159,6 +159,7 @@ class AnchorParams(Section):
     max_rmse_mm: float = Field(4.0, gt=0, description="point-to-plane RMS residual above which the anchor is not used")
     max_correction_mm: float = Field(20.0, gt=0, description="a larger move from the fused pose is another basin, not a refinement")
     max_correction_deg: float = Field(10.0, gt=0)
+    workers: int = Field(2, ge=1, description="threads aligning anchors (results do not depend on it)")
     check_frames: int = Field(8, ge=0, description="reliable frames aligned first: if most fail the gates, no anchors (model frame check)")
     witness: bool = Field(
         True, description="a reliable prior that only the chain or residual criterion blames is kept when its own depth "
