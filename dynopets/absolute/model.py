@@ -60,11 +60,14 @@ class ModelCloud:
     cache: dict = field(default_factory=dict)
 
     def nearest(self, x: Array, max_dist: float) -> tuple[Array, NDArray[np.int64]]:
-        """Nearest model point of each query, via a precomputed voxel lookup grid.
+        """Nearest model point of each query, via a voxel lookup grid.
 
         The grid (cell ``grid_cell`` m, margin ``grid_margin`` m around the model) stores
         the model point nearest each cell centre, so a lookup is O(1); the chosen point
-        is the true nearest neighbour up to half a cell diagonal.
+        is the true nearest neighbour up to half a cell diagonal. Cells are filled (by a
+        KD-tree query of their centre) the first time a query falls in them, so only the
+        few cells near the observed surfaces are ever computed. Concurrent callers may
+        fill the same cell twice, with the same value.
 
         Parameters
         ----------
@@ -81,13 +84,22 @@ class ModelCloud:
         """
         g = self.cache.get("grid")
         if g is None:
-            g = self.cache["grid"] = _build_grid(self.points, self.tree, self.grid_cell, self.grid_margin)
+            g = self.cache["grid"] = _build_grid(self.points, self.grid_cell, self.grid_margin)
         lo, shape, table = g
         ijk = np.floor((x - lo) / self.grid_cell).astype(np.int64)
         inside = np.all((ijk >= 0) & (ijk < shape), axis=1)
         idx = np.zeros(len(x), np.int64)
         flat = (ijk[inside, 0] * shape[1] + ijk[inside, 1]) * shape[2] + ijk[inside, 2]
-        idx[inside] = table[flat]
+        got = table[flat]
+        miss = got < 0
+        if miss.any():  # cells met for the first time: the model point nearest their centre (filled once, lazily)
+            cells = np.unique(flat[miss])
+            k, rem = np.divmod(cells, shape[2])
+            i, j = np.divmod(k, shape[1])
+            _, nn = self.tree.query(lo + (np.stack([i, j, rem], axis=1) + 0.5) * self.grid_cell)
+            table[cells] = nn
+            got = table[flat]
+        idx[inside] = got
         dist = np.full(len(x), np.inf)
         dist[inside] = np.linalg.norm(x[inside] - self.points[idx[inside]], axis=1)
         dist[dist > max_dist] = np.inf
@@ -140,13 +152,11 @@ def color_gradients(points: Array, normals: Array, colors: Array, tree: cKDTree,
     return np.linalg.solve(AtA, np.einsum("nki,nk->ni", A, b)[..., None])[..., 0]
 
 
-def _build_grid(points: Array, tree: cKDTree, cell: float, margin: float):
+def _build_grid(points: Array, cell: float, margin: float):
+    """Empty lookup grid over the model's box plus ``margin``: origin, shape, table (-1 = not yet filled)."""
     lo = points.min(axis=0) - margin
     shape = np.ceil((points.max(axis=0) + margin - lo) / cell).astype(np.int64) + 1
-    axes = [lo[i] + (np.arange(shape[i]) + 0.5) * cell for i in range(3)]
-    centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    _, table = tree.query(centres)
-    return lo, shape, table.astype(np.int32)
+    return lo, shape, np.full(int(np.prod(shape)), -1, np.int32)
 
 
 def load_model_cloud(

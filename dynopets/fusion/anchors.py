@@ -297,7 +297,7 @@ class DepthAnchors:
 
         if self.p.workers <= 1 or len(frames) < 2:
             return [self.align(f, T, A) for f, T, A in zip(frames, T_o2c, T_o2c_alt)]
-        self.model.nearest(np.zeros((1, 3)), 0.0)  # build the lookup grid once, before the threads share it
+        self.model.nearest(np.zeros((1, 3)), 0.0)  # create the (lazily filled) lookup grid before the threads share it
         with ThreadPoolExecutor(max_workers=self.p.workers) as pool:
             return list(pool.map(self.align, frames, T_o2c, T_o2c_alt))
 
