@@ -476,6 +476,7 @@ fusion:
     workers: 2                # threads aligning anchors (results do not depend on it)
     check_frames: 8           # reliable frames aligned first; most failing = model not in the poses' frame: no anchors
     witness: true             # a reliable prior blamed only by chain/residual stays when its depth corroborates it
+    every_n: 5                # also anchor every n-th frame (0 = only the frames the graph barely observes)
     anchor_witnessed: true    # corroborated priors also get their depth anchor
     witness_fraction: 0.75    # corroborated = depth moves the prior by <= this fraction of the criterion's threshold
   masks:

@@ -61,6 +61,8 @@ def load_sources(session: Path, raw: Path, refined: Path, edges: Path, fused: Pa
             for key, col in (("prior_residual_mm", "residual_mm"), ("box_jitter_px", "box_px")):
                 if r.get(col):
                     series[key][k] = float(r[col])
+            if r.get("anchor") == "used" and r.get("anchor_mm"):  # the depth anchor's correction of the fused pose
+                series.setdefault("depth_anchor_mm", np.full(len(fid), np.nan))[k] = float(r["anchor_mm"])
     dc = refined / "refined" / "depth_check.csv"
     if dc.exists():  # the smoother's depth check: contradicted fraction of the posed model per frame
         series["depth_contradicted"] = np.full(len(fid), np.nan)
@@ -81,7 +83,7 @@ def box_size(model: Path) -> np.ndarray:
     return hi - lo
 
 
-@stage_task("diagnostics", version="3")
+@stage_task("diagnostics", version="4")
 def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges: Path, fused: Path, model: Path,
                       flow: FlowParams, view: ViewParams) -> None:
     """``session.rrd`` (rerun) and ``overlay.mp4`` with every source's reprojected box."""

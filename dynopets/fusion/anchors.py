@@ -432,6 +432,8 @@ def anchor_unobserved(anchors: "DepthAnchors", params: FusionParams, frames, X, 
     cand = ~covered | (~reliable if ap.frames == "uncovered_or_unreliable" else False)
     if witnessed is not None and ap.anchor_witnessed:
         cand |= witnessed  # priors the depth corroborated against the chain: the depth also pulls them
+    if ap.every_n > 0:
+        cand[:: ap.every_n] = True  # sparse anchors everywhere: the depth holds the relative chains' drift
     if not cand.any():
         return [], None, None
     T_now = inv_T(X)

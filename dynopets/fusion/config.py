@@ -165,6 +165,7 @@ class AnchorParams(Section):
         True, description="a reliable prior that only the chain or residual criterion blames is kept when its own depth "
         "corroborates it (anchors.depth_witness)",
     )
+    every_n: int = Field(5, ge=0, description="also anchor every n-th frame (0 = only the frames the graph barely observes)")
     anchor_witnessed: bool = Field(True, description="corroborated priors also get their depth anchor")
     witness_fraction: float = Field(
         0.75, gt=0, description="corroborated = the depth alignment moves the prior by at most this fraction of the blaming "
