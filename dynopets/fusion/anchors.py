@@ -437,7 +437,10 @@ def anchor_unobserved(anchors: "DepthAnchors", params: FusionParams, frames, X, 
     if not cand.any():
         return [], None, None
     T_now = inv_T(X)
-    ok, note = check_model_frame(anchors, frames[reliable & covered], T_now[reliable & covered], ap.check_frames)
+    trusted = reliable & covered
+    if trusted.sum() < ap.check_frames:  # few frames both reliable and in edges: any reliable, else any prior
+        trusted = reliable if reliable.sum() >= ap.check_frames else has_abs
+    ok, note = check_model_frame(anchors, frames[trusted], T_now[trusted], ap.check_frames)
     if note:
         notes.append(note)
     if not ok:
