@@ -100,3 +100,29 @@ def test_smoother_never_uses_vetoed_measurements():
     assert all(r.flags[k] & Flag.DEPTH_VETO and r.flags[k] & Flag.REJECTED for k in (10, 11, 30))
     assert not (r.flags[~veto] & Flag.DEPTH_VETO).any()
     assert r.count(Flag.DEPTH_VETO) == 3
+
+
+def test_poses_in_another_axis_convention_get_a_frame_hint():
+    from dynopets.absolute.framehint import cube_rotations
+
+    root = sim_session("framehint_bottle", frames=20, seed=2, object_name="bottle")
+    s = Session(root)
+    gt = load_ground_truth(root)
+    row = {int(f): k for k, f in enumerate(gt.frame_index)}
+    T = np.stack([gt.T_o2c[row[int(f)]] for f in s.frame_ids])
+    model = next((root / "ground_truth" / "model").glob("model.*"))
+    V = np.asarray(o3d.io.read_triangle_mesh(str(model)).vertices)
+    long_ax = int(np.argmax(np.ptp(V, axis=0)))
+    other = (long_ax + 1) % 3
+    R = np.eye(3)  # T_o2x: a quarter turn that lays the bottle's long axis along another axis
+    c_, s_ = 0.0, 1.0
+    R[[long_ax, long_ax, other, other], [long_ax, other, long_ax, other]] = [c_, -s_, s_, c_]
+    T_x2o = np.eye(4)
+    T_x2o[:3, :3] = R.T
+    ok = np.ones(len(T), bool)
+    c = session_consistency(s, s.frame_ids, T @ T_x2o, ok, model, P)
+    assert "not in the poses' object frame" in c.note and "fit the model with its axes rotated" in c.note
+    got = np.array(eval(c.note.split("with R = ")[1].split(":")[0]), float)
+    assert any(np.allclose(got, Q) for Q in cube_rotations())
+    assert np.allclose(np.abs(got[:, long_ax]), np.abs(R[:, long_ax]))  # the long axis found (up to the bottle's symmetry)
+    assert "axes rotated" not in session_consistency(s, s.frame_ids, T, ok, model, P).note

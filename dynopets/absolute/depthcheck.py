@@ -250,10 +250,25 @@ def session_consistency(
             note = (f"{mesh_path}: the model contradicts the measured depth at the median frame ({np.median(s):.2f} of its "
                     f"points, > {p.max_median}): it is not in the poses' object frame (give FoundationPose the CAD stage's "
                     f"model/model.obj), so the depth check vetoes nothing")
+            note += _hint_text(lambda T, k: frame_consistency(
+                T, session.depth(row[int(frame_index[k])]), session.mask(row[int(frame_index[k])]), session.K_rgb, rgb_shape,
+                session.K_depth, T_c2d, pts, occ, p.tol_m, p.zbuffer_cell_px)[0], T_o2c, np.flatnonzero(judged), p)
         else:
             weak = np.maximum(p.weak_floor, base + p.weak_z * MAD_TO_SIGMA * mad)
             veto = _hysteresis(score, judged, strong, weak)
     return DepthCheck(score, support, med, strong, veto, note)
+
+
+def _hint_text(score_fn, T_o2c, rows, p: DepthCheckParams) -> str:
+    """The frame hint (:mod:`dynopets.absolute.framehint`) as a sentence for the note ('' when none fits)."""
+    from dynopets.absolute.framehint import axes_text, frame_hint
+
+    R, best, ident = frame_hint(score_fn, T_o2c, rows)
+    if not best <= p.max_median or np.allclose(R, np.eye(3)):
+        return ""
+    return (f". The poses fit the model with its axes rotated ({axes_text(R)}: median contradicted {best:.2f} against "
+            f"{ident:.2f}), i.e. T_o2c = T_x2c @ [[R, 0], [0, 1]] with R = {np.round(R).astype(int).tolist()}: the estimator's "
+            "mesh uses other axes than the CAD stage's model")
 
 
 def smooth_with_depth_check(est, params, sym, session=None, mesh_path=None, progress: bool = False):
