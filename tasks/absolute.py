@@ -34,7 +34,7 @@ def absolute_stage(out: Path, session: Path, source: str, model: Path | None, pa
     (out / "absolute.json").write_text(json.dumps({"source": source, "warnings": warnings}, indent=2) + "\n")
 
 
-@stage_task("smooth", version="4")
+@stage_task("smooth", version="5")
 def smooth_stage(out: Path, session: Path, raw: Path, model: Path | None, obj_id: int, params: AbsoluteParams) -> None:
     """Depth check, then outlier-gated, symmetry-aware smoothing; writes ``refined/`` (and ``refined/depth_check.csv``)."""
     from dynopets.absolute.depthcheck import smooth_with_depth_check

@@ -103,6 +103,25 @@ def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges:
                       video_preset=flow.video_preset)
 
 
+def stage_notes(stages: dict[str, Path | None]) -> dict[str, list[str]]:
+    """What the stages said that a person should read: the smoother's depth-check note, the fusion's notes.
+
+    Returns
+    -------
+    notes : dict
+        ``{"smooth": [...], "fuse": [...]}`` (empty lists when a stage said nothing).
+    """
+    out: dict[str, list[str]] = {"smooth": [], "fuse": []}
+    summ = stages["refined"] / "refined" / "summary.json"
+    if summ.exists():
+        note = json.loads(summ.read_text()).get("depth_check", {}).get("note", "")
+        out["smooth"] = [note] if note else []
+    fr = stages["fused"] / "fusion" / "fusion_report.json"
+    if fr.exists():
+        out["fuse"] = list(json.loads(fr.read_text()).get("notes", []))
+    return out
+
+
 def export_artifacts(dest: Path, session: Path, stages: dict[str, Path | None], timing: dict, params_digest: str) -> Path:
     """Assemble ``<artifacts>/<session>/`` atomically from the stage folders.
 
@@ -194,6 +213,7 @@ def export_artifacts(dest: Path, session: Path, stages: dict[str, Path | None], 
             sym = SymmetryGroup.from_models_info(mi) if mi.exists() else None
             report["accuracy_symmetry_aware"] = bool(sym is not None and not sym.trivial)
             report["accuracy"] = evaluate_sources(d["sources"], gt, sym)
+        report["notes"] = stage_notes(stages)
         report["timing"] = timing  # wall times: the only non-deterministic part of the artifacts
         (tmp / "report.json").write_text(json.dumps(report, indent=2, sort_keys=False) + "\n")
     return dest

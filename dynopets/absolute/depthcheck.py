@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -247,7 +248,7 @@ def session_consistency(
         base = _local_median(score, p.baseline_window)
         strong = np.where(judged, np.maximum(p.floor, base + p.z_threshold * MAD_TO_SIGMA * mad), np.nan)
         if float(np.median(s)) > p.max_median:
-            note = (f"{mesh_path}: the model contradicts the measured depth at the median frame ({np.median(s):.2f} of its "
+            note = (f"{Path(mesh_path).name}: the model contradicts the measured depth at the median frame ({np.median(s):.2f} of its "
                     f"points, > {p.max_median}): it is not in the poses' object frame (give FoundationPose the CAD stage's "
                     f"model/model.obj), so the depth check vetoes nothing")
             note += _hint_text(lambda T, k: frame_consistency(

@@ -56,4 +56,7 @@ def register(app: typer.Typer) -> None:
         dest = run_annotate(session=session, out=out, params_file=params, calibration=calibration, calibration_session=calibration_session)
         report = json.loads((Path(dest) / "report.json").read_text())
         print_accuracy(report)
+        for stage, notes in report.get("notes", {}).items():
+            for note in notes:
+                console.print(f"[yellow]{stage}:[/] {note}", highlight=False)
         console.print(f"artifacts: {dest}  (total {report['timing']['total']['wall_s']:.1f} s)")

@@ -448,8 +448,11 @@ def anchor_unobserved(anchors: "DepthAnchors", params: FusionParams, frames, X, 
     ks = np.flatnonzero(cand)
     tried = anchors.align_all([int(frames[k]) for k in ks], [T_now[k] for k in ks], [T_abs[k] if has_abs[k] else None for k in ks])
     used = [a for a in tried if a.used]
-    notes.append(f"depth anchors: {len(used)} of {len(tried)} frames the graph barely observes "
-                 f"({int((~covered).sum())} in no relative edge) aligned to their masked depth and anchored")
+    why = [f"{int((~covered).sum())} in no relative edge", f"{int((~reliable & covered).sum())} with a down-weighted prior"]
+    if ap.every_n > 0:
+        why.append(f"every {ap.every_n}th frame")
+    notes.append(f"depth anchors: {len(used)} of {len(tried)} frames ({', '.join(why)}) aligned to their masked depth "
+                 "and anchored")
     if not used:
         return tried, None, None
     g = make_graph()
