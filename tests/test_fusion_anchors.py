@@ -8,9 +8,8 @@ from scipy.spatial import cKDTree
 
 from dynopets.absolute.model import ModelCloud
 from dynopets.config import load_params
-from dynopets.fusion.anchors import (
-    Anchor, DepthAnchors, align_degeneracy_aware, alignment_information, check_model_frame, node_information,
-)
+from dynopets.fusion.anchoring import check_model_frame
+from dynopets.fusion.anchors import Anchor, DepthAnchors, align_degeneracy_aware, alignment_information, node_information
 from dynopets.fusion.fuse import fuse
 from dynopets.fusion.synth import make_problem, pose_errors
 from dynopets.geometry import inv_T, make_T, so3_exp

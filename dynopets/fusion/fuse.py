@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from dynopets.fusion.config import FusionParams
 from dynopets.fusion.edgecheck import screen_session
 from dynopets.fusion.errors import FusionError
-from dynopets.fusion.anchors import anchor_unobserved, depth_witness
+from dynopets.fusion.anchoring import anchor_unobserved, depth_witness
 from dynopets.fusion.graph import (
     build_graph, check_constrained, frame_ranges, initial_values, marginal_covariances, prior_information, solve,
 )
