@@ -213,6 +213,7 @@ def main() -> None:
            f"{'rpe-rot':>7} {'f/raw mean':>11} {'recall':>9} {'fp':>10} {'s':>5}  no-edge frames: n, refined max mm")
     print(hdr)
     ok_all = {k: True for k in BOUNDS}
+    passed: list[bool] = []
     for name, ev, dt in rows:
         r, acc = ev["ratio"], ev["acc"]
         rec = f"{ev['recall']:.2f}/{ev['n_bad']}"
@@ -231,11 +232,15 @@ def main() -> None:
         }
         for k, v in checks.items():
             ok_all[k] &= bool(v)
+        failed = [k for k, v in checks.items() if not v]
+        passed.append(not failed)
+        print(f"{'':<26} {'passes every criterion' if not failed else 'fails: ' + ', '.join(failed)}")
     if rows:
         all_bad = np.concatenate([ev["dw"][ev["bad"]] for _, ev, _ in rows])
         all_good = np.concatenate([ev["dw"][ev["good"]] for _, ev, _ in rows])
         print(f"pooled: recall {all_bad.mean():.3f} of {len(all_bad)} bad frames, fp {all_good.mean():.4f} of {len(all_good)} good frames; "
               f"flips down-weighted {sum(ev['n_flip_dw'] for _, ev, _ in rows)}/{sum(ev['n_flip'] for _, ev, _ in rows)}")
+        print(f"{sum(passed)} of {len(passed)} sessions pass every criterion")
         print("criteria over all sessions (bounds " + ", ".join(f"{k} {v}" for k, v in BOUNDS.items()) + "): "
               + ", ".join(f"{k} {'PASS' if v else 'FAIL'}" for k, v in ok_all.items()))
 
