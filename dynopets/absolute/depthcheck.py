@@ -220,6 +220,15 @@ def session_consistency(
     T_c2d = inv_T(session.T_d2c)
     rgb_shape = (int(session.meta.sensor.rgb.height), int(session.meta.sensor.rgb.width))
     todo = [k for k in range(n) if valid[k] and int(frame_index[k]) in row]
+
+    def images(k: int):
+        i = row[int(frame_index[k])]
+        return session.depth(i), session.mask(i)
+
+    def consistency(T, depth, mask):
+        return frame_consistency(T, depth, mask, session.K_rgb, rgb_shape, session.K_depth, T_c2d, pts, occ, p.tol_m,
+                                 p.zbuffer_cell_px)
+
     bar = None
     if progress:
         from rich.progress import Progress
@@ -229,10 +238,7 @@ def session_consistency(
         task = bar.add_task("depth check", total=len(todo))
     try:
         for k in todo:
-            i = row[int(frame_index[k])]
-            score[k], support[k], med[k] = frame_consistency(
-                T_o2c[k], session.depth(i), session.mask(i), session.K_rgb, rgb_shape, session.K_depth, T_c2d, pts, occ, p.tol_m,
-                p.zbuffer_cell_px)
+            score[k], support[k], med[k] = consistency(T_o2c[k], *images(k))
             if bar is not None:
                 bar.advance(task)
     finally:
@@ -251,9 +257,11 @@ def session_consistency(
             note = (f"{Path(mesh_path).name}: the model contradicts the measured depth at the median frame ({np.median(s):.2f} of its "
                     f"points, > {p.max_median}): it is not in the poses' object frame (give FoundationPose the CAD stage's "
                     f"model/model.obj), so the depth check vetoes nothing")
-            note += _hint_text(lambda T, k: frame_consistency(
-                T, session.depth(row[int(frame_index[k])]), session.mask(row[int(frame_index[k])]), session.K_rgb, rgb_shape,
-                session.K_depth, T_c2d, pts, occ, p.tol_m, p.zbuffer_cell_px)[0], T_o2c, np.flatnonzero(judged), p)
+            def scores(Ts, k):  # the frame's images read once for all candidate poses
+                depth, mask = images(k)
+                return [consistency(T, depth, mask)[0] for T in Ts]
+
+            note += _hint_text(scores, T_o2c, np.flatnonzero(judged), p)
         else:
             weak = np.maximum(p.weak_floor, base + p.weak_z * MAD_TO_SIGMA * mad)
             veto = _hysteresis(score, judged, strong, weak)

@@ -42,7 +42,7 @@ def axes_text(R: NDArray[np.float64]) -> str:
 
 
 def frame_hint(
-    score_fn: Callable[[NDArray[np.float64], int], float], T_x2c: NDArray[np.float64], rows: NDArray[np.int64],
+    score_fn: Callable[[NDArray[np.float64], int], list[float]], T_x2c: NDArray[np.float64], rows: NDArray[np.int64],
     max_frames: int = 15,
 ) -> tuple[NDArray[np.float64], float, float]:
     """The cube rotation under which the imported poses fit the depth best.
@@ -50,8 +50,9 @@ def frame_hint(
     Parameters
     ----------
     score_fn : callable
-        ``score_fn(T_o2c, k)``: contradicted fraction of the model posed by ``T_o2c`` at estimate row
-        ``k`` (NaN when not judged); lower is better.
+        ``score_fn(T_o2c, k)`` with ``T_o2c`` of shape (M, 4, 4): the contradicted fraction of the model
+        posed by each ``T_o2c[m]`` at estimate row ``k`` (NaN when not judged; lower is better), so that
+        a frame's images are read once for all candidates.
     T_x2c : ndarray, shape (N, 4, 4)
         Imported poses.
     rows : ndarray of int
@@ -70,14 +71,13 @@ def frame_hint(
     rows = np.asarray(rows, dtype=np.int64)
     if len(rows) > max_frames:
         rows = rows[np.linspace(0, len(rows) - 1, max_frames).round().astype(int)]
-    meds = []
     Rs = cube_rotations()
-    for R in Rs:
-        T = np.eye(4)
-        T[:3, :3] = R
-        s = [score_fn(T_x2c[k] @ T, int(k)) for k in rows]
-        meds.append(float(np.nanmedian(s)) if np.isfinite(s).any() else np.inf)
-    meds = np.array(meds)
+    T_o2x = np.tile(np.eye(4), (len(Rs), 1, 1))
+    T_o2x[:, :3, :3] = Rs
+    s = np.array([score_fn(T_x2c[k] @ T_o2x, int(k)) for k in rows], dtype=np.float64).reshape(len(rows), len(Rs))
+    judged = np.isfinite(s).any(axis=0)
+    meds = np.full(len(Rs), np.inf)
+    meds[judged] = np.nanmedian(s[:, judged], axis=0)
     ident = int(np.argmax([np.allclose(R, np.eye(3)) for R in Rs]))
     b = int(np.argmin(meds))
     return Rs[b], float(meds[b]), float(meds[ident])

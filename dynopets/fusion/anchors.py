@@ -81,6 +81,22 @@ class Anchor:
     reason: str
 
 
+def _point_to_plane(src: Array, model: ModelCloud, T_c2o: Array, max_dist: float) -> tuple[Array, Array]:
+    """Residuals ``n . (x' - q)`` (K,) and Jacobians ``[(x' x n)^T, n^T]`` (K, 6) of the scene points with a
+    model point within ``max_dist`` at ``T_c2o`` (left perturbation, object frame)."""
+    x = src @ T_c2o[:3, :3].T + T_c2o[:3, 3]
+    d, j = model.nearest(x, max_dist)
+    ok = np.isfinite(d)
+    xo, q, nq = x[ok], model.points[j[ok]], model.normals[j[ok]]
+    return ((xo - q) * nq).sum(axis=1), np.hstack([np.cross(xo, nq), nq])
+
+
+def _floor_eigenvalues(L: Array, min_eig: float) -> Array:
+    """The symmetric part of ``L`` with its eigenvalues raised to at least ``min_eig``."""
+    w, V = np.linalg.eigh(0.5 * (L + L.T))
+    return (V * np.maximum(w, min_eig)) @ V.T
+
+
 def alignment_information(src: Array, model: ModelCloud, T_c2o: Array, max_dist: float) -> tuple[Array, float, int]:
     """Gauss-Newton information of a point-to-plane alignment, in the left perturbation of ``T_c2o``.
 
@@ -103,17 +119,11 @@ def alignment_information(src: Array, model: ModelCloud, T_c2o: Array, max_dist:
     n : int
         Inliers.
     """
-    x = src @ T_c2o[:3, :3].T + T_c2o[:3, 3]
-    d, j = model.nearest(x, max_dist)
-    ok = np.isfinite(d)
-    n = int(ok.sum())
-    if n < 6:
-        return np.zeros((6, 6)), float("nan"), n
-    xo, q, nq = x[ok], model.points[j[ok]], model.normals[j[ok]]
-    r = ((xo - q) * nq).sum(axis=1)
-    J = np.hstack([np.cross(xo, nq), nq])
+    r, J = _point_to_plane(src, model, T_c2o, max_dist)
+    if len(r) < 6:
+        return np.zeros((6, 6)), float("nan"), len(r)
     sigma2 = float(np.mean(r * r))
-    return J.T @ J / max(sigma2, 1e-12), sigma2, n
+    return J.T @ J / max(sigma2, 1e-12), sigma2, len(r)
 
 
 def align_degeneracy_aware(
@@ -159,16 +169,11 @@ def align_degeneracy_aware(
     rho = max(0.5 * model.diameter, 1e-3)
     S = np.r_[np.full(3, 1.0 / rho), np.ones(3)]  # delta = S * delta_scaled
     for it in range(iterations):
-        md = 2.0 * max_dist if it < iterations // 2 else max_dist
-        x = src @ X[:3, :3].T + X[:3, 3]
-        d, j = model.nearest(x, md)
-        ok = np.isfinite(d)
-        if ok.sum() < 6:
+        r, J = _point_to_plane(src, model, X, 2.0 * max_dist if it < iterations // 2 else max_dist)
+        if len(r) < 6:
             break
-        xo, q, nq = x[ok], model.points[j[ok]], model.normals[j[ok]]
-        r = ((xo - q) * nq).sum(axis=1)
         w = np.where(np.abs(r) <= huber, 1.0, huber / np.maximum(np.abs(r), 1e-12))
-        J = np.hstack([np.cross(xo, nq), nq]) * S
+        J = J * S
         A = (J * w[:, None]).T @ J
         b = -(J * w[:, None]).T @ r
         ev, V = np.linalg.eigh(A)
@@ -196,9 +201,7 @@ def node_information(H: Array, T_c2o: Array, scale: float, min_eig: float) -> Ar
     info : ndarray, shape (6, 6)
     """
     A = adjoint(T_c2o)
-    L = scale * (A.T @ H @ A)
-    w, V = np.linalg.eigh(0.5 * (L + L.T))
-    return (V * np.maximum(w, min_eig)) @ V.T
+    return _floor_eigenvalues(scale * (A.T @ H @ A), min_eig)
 
 
 def position_information(L: Array, T_o2c: Array, min_eig: float) -> Array:
@@ -231,9 +234,7 @@ def position_information(L: Array, T_o2c: Array, min_eig: float) -> Array:
     Mi = np.linalg.inv(M)
     B = np.zeros((6, 6))
     B[3:, 3:] = 0.5 * (S + S.T)
-    out = Mi.T @ B @ Mi
-    w, V = np.linalg.eigh(0.5 * (out + out.T))
-    return (V * np.maximum(w, min_eig)) @ V.T
+    return _floor_eigenvalues(Mi.T @ B @ Mi, min_eig)
 
 
 class DepthAnchors:
@@ -281,11 +282,6 @@ class DepthAnchors:
         """False when the session has no masks (nothing says which depth is the object)."""
         return self.s.meta.masks is not None
 
-    def images(self, frame: int) -> tuple[NDArray[np.float32], NDArray[np.bool_] | None]:
-        """Depth (m, depth camera) and mask of a frame, as :meth:`align` reads them (for prefetching)."""
-        i = self.row[int(frame)]
-        return self.s.depth(i), self.s.mask(i)
-
     def align_all(self, frames: list[int], T_o2c: list[Array], T_o2c_alt: list[Array | None]) -> list[Anchor]:
         """:meth:`align` over many frames, on ``params.workers`` threads (results in input order).
 
@@ -300,8 +296,7 @@ class DepthAnchors:
         with ThreadPoolExecutor(max_workers=self.p.workers) as pool:
             return list(pool.map(self.align, frames, T_o2c, T_o2c_alt))
 
-    def align(self, frame: int, T_o2c: Array, T_o2c_alt: Array | None = None,
-              images: tuple[NDArray[np.float32], NDArray[np.bool_] | None] | None = None) -> Anchor:
+    def align(self, frame: int, T_o2c: Array, T_o2c_alt: Array | None = None) -> Anchor:
         """Align frame ``frame`` starting from ``T_o2c`` (and ``T_o2c_alt``) and apply the gates.
 
         Parameters
@@ -315,9 +310,6 @@ class DepthAnchors:
             RMSE is kept. A fused pose pulled off by wrong relative edges can start the ICP in
             a biased basin along the surface's weak directions; the prior may not.
 
-        images : (depth, mask), optional
-            The frame's images if already read (:meth:`images`).
-
         Returns
         -------
         anchor : Anchor
@@ -325,10 +317,11 @@ class DepthAnchors:
         p = self.p
         T_o2c = np.asarray(T_o2c, dtype=np.float64)
         X0 = inv_T(T_o2c)
-        depth, mask = self.images(frame) if images is None else images
+        i = self.row[int(frame)]
+        mask = self.s.mask(i)
         pts = np.zeros((0, 3))
         if mask is not None and mask.any():
-            depth, cam_d = self._strided(depth)
+            depth, cam_d = self._strided(self.s.depth(i))
             pts, _ = masked_cloud(depth, cam_d, self.s.T_d2c, self.cam_c, mask, None, p.depth_min_m, p.depth_max_m, p.mask_erode_px)
             pts, _ = downsample(pts, None, p.voxel_m)
         nothing = Anchor(int(frame), X0, np.zeros((6, 6)), len(pts), 0.0, float("nan"), float("nan"), float("nan"), False, "")
@@ -349,13 +342,13 @@ class DepthAnchors:
             if best is None or (np.isfinite(sigma2) and not sigma2 >= best[3]):
                 best = (X, fitness, H, sigma2)
         X, fitness, H, sigma2 = best
-        D = inv_T(X0) @ X
+        T_new = inv_T(X)
         info = node_information(H, X, p.information_scale, p.min_eigenvalue)
         if not p.use_rotation:
-            info = position_information(info, inv_T(X), p.min_eigenvalue)
+            info = position_information(info, T_new, p.min_eigenvalue)
         a = Anchor(int(frame), X, info, len(pts), fitness,
                    float(np.sqrt(sigma2) * 1e3) if np.isfinite(sigma2) else float("nan"),
-                   float(np.linalg.norm(inv_T(X)[:3, 3] - T_o2c[:3, 3]) * 1e3), float(rot_angle_deg(D[:3, :3])), True, "")
+                   float(np.linalg.norm(T_new[:3, 3] - T_o2c[:3, 3]) * 1e3), float(rot_angle_deg((T_o2c @ X)[:3, :3])), True, "")
         why = []
         if a.fitness < p.min_fitness:
             why.append(f"fitness {a.fitness:.2f} < {p.min_fitness}")

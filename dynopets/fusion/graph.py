@@ -185,10 +185,9 @@ def build_graph(
     graph : gtsam.NonlinearFactorGraph
         Priors first (in node order), then edges (in input order).
     """
-    g = gtsam.NonlinearFactorGraph()
-    for f, X, L, h in zip(frames, T_c2o_prior, prior_info, has_prior):
-        if h:
-            g.add(gtsam.PriorFactorPose3(int(f), gtsam.Pose3(X), _noise(L, params.robust_kernel, params.robust_k)))
+    h = np.asarray(has_prior, dtype=bool)
+    g = add_priors(gtsam.NonlinearFactorGraph(), np.asarray(frames)[h], np.asarray(T_c2o_prior)[h], np.asarray(prior_info)[h],
+                   params.robust_kernel, params.robust_k)
     for a, b, z, L in zip(ei, ej, Z, edge_info):
         g.add(gtsam.BetweenFactorPose3(int(a), int(b), gtsam.Pose3(z), _noise(L, params.relative_robust_kernel, params.relative_robust_k)))
     return g
