@@ -52,6 +52,13 @@ def test_corrupt_frame(tiny_session):
     _expect(root, "depth/000002.png", "frame 2")
 
 
+def test_truncated_rgb_frame(tiny_session):
+    root, _ = tiny_session
+    p = root / "rgb" / "000001.png"
+    p.write_bytes(p.read_bytes()[:200])
+    _expect(root, "rgb/000001.png", "frame 1", "truncated")
+
+
 def test_depth_size_mismatch(tiny_session):
     root, _ = tiny_session
     import cv2

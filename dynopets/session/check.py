@@ -1,8 +1,10 @@
 """``dynopets check``: validate a session end to end, one frame at a time.
 
 Every defect is reported with the file, the frame and what to do about it.
-Images are decoded a few frames ahead on two threads and only their sizes and
-pixel counts are kept, so memory does not grow with session length.
+Depth and mask images are decoded a few frames ahead on two threads and only their
+sizes and pixel counts are kept, so memory does not grow with session length; RGB
+frames are read only as far as their header and end marker
+(:mod:`dynopets.session.imageheader`: size, and whether the file is whole).
 """
 
 from __future__ import annotations
@@ -131,7 +133,8 @@ def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: b
             except SessionError as e:
                 return e
 
-        return (get(s.rgb, lambda a: a.shape[:2]), get(s.depth_raw, lambda a: (a.shape, bool(a.any()))),
+        # the RGB size from the file's header (and its end marker): decoding every RGB frame cost ~1.3 s per 500
+        return (get(s.rgb_size, lambda a: a), get(s.depth_raw, lambda a: (a.shape, bool(a.any()))),
                 get(s.mask, lambda a: (a.shape, int(a.sum()))) if has_masks else None)
 
     try:

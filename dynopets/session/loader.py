@@ -233,6 +233,24 @@ class Session:
             raise SessionError(f"{p}: frame {int(self._index[i])}: RGB image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}")
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
+    def rgb_size(self, i: int) -> tuple[int, int]:
+        """``(height, width)`` of frame ``i``'s RGB file from its header, without decoding it.
+
+        Raises
+        ------
+        SessionError
+            Missing file, not PNG/JPEG, or truncated (no end marker): :func:`dynopets.session.imageheader.image_size`.
+        """
+        from dynopets.session.imageheader import ImageHeaderError, image_size
+
+        p = self.rgb_path(i)
+        try:
+            return image_size(p)
+        except OSError:
+            raise SessionError(f"{p}: frame {int(self._index[i])}: RGB image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}") from None
+        except ImageHeaderError as e:
+            raise SessionError(f"{p}: frame {int(self._index[i])}: RGB image unreadable: {e}; re-export the frame or drop it from {FRAMES_CSV}") from None
+
     def depth_raw(self, i: int) -> NDArray[np.uint16]:
         """Raw uint16 depth of frame ``i`` in the depth camera, shape (Hd, Wd)."""
         p = self.depth_path(i)
