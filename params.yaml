@@ -405,10 +405,11 @@ fusion:
     flag_level: {accepted: reliable, symmetry_remapped: reliable, rejected_outlier: unreliable, no_measurement: outlier}  # rejected: refined = smoother's interpolation
     rejected_smoother_information: true  # rejected frames: information from the smoother's own covariance (clipped)
     motion_edges: true        # the smoother's frame-to-frame motion as between-factors (RTS cross-covariance information)
-    motion_information_scale: 1.0
+    motion_information_scale: 2.5   # the smoother's increments are 2.2-2.4x better than its covariance says (NEES, docs/fusion.md)
     symmetry_align: true      # continuous symmetry: rotate the priors about the axis into the relative edges' angle
     symmetry_huber_deg: 2.0
     prior_frame: object       # object: about the object origin | camera: GTSAM node tangent of T_c2o
+    prior_rotation_scale: 0.3 # rotation block of the priors' information / translation block (1 = the paper's isotropic 1e5)
     robust_kernel: none       # none | huber | cauchy (absolute priors)
     robust_k: 3.0
     relative_robust_kernel: cauchy   # wrong edges with few tracks (hand occlusion) claim high information; see docs/fusion.md

@@ -87,6 +87,24 @@ def test_prior_information_object_frame_matches_sampling():
     assert np.abs(np.linalg.inv(Lc) - cov_mc).max() > 0.2 * np.abs(cov_mc).max()  # the frames differ
 
 
+def test_prior_rotation_scale_matches_sampling():
+    """A rotation block scaled by s is the information of object-frame perturbations whose rotation sigma is
+    the translation sigma / sqrt(s) (Monte Carlo, as above); the isotropic matrix is not."""
+    rng = np.random.default_rng(1)
+    T = _three_poses()[1:2]
+    sig_t, s = 0.004, 0.3
+    sig_r = sig_t / np.sqrt(s)
+    eta = rng.normal(size=(40000, 6)) * np.r_[np.full(3, sig_r), np.full(3, sig_t)]
+    xi = se3_log(T[0] @ inv_T(T[0] @ se3_exp(eta)))
+    cov_mc = np.cov(xi.T)
+    L = prior_information(T, np.array([1.0 / sig_t**2]), "object", rot_scale=s)[0]
+    np.testing.assert_allclose(np.linalg.inv(L), cov_mc, atol=0.05 * np.abs(cov_mc).max())
+    L1 = prior_information(T, np.array([1.0 / sig_t**2]), "object")[0]
+    assert np.abs(np.linalg.inv(L1) - cov_mc).max() > 0.3 * np.abs(cov_mc).max()
+    Lc = prior_information(T, np.array([2.0]), "camera", rot_scale=s)[0]
+    np.testing.assert_allclose(Lc, np.diag([0.6, 0.6, 0.6, 2, 2, 2]), atol=1e-15)
+
+
 def test_single_prior_marginal_is_inverse_information():
     T = _three_poses()[:1]
     for frame in ("object", "camera"):

@@ -45,12 +45,20 @@ class GraphParams(Section):
         "translation of the object origin; 'camera' = GTSAM's node tangent of X = T_c2o (a left perturbation of "
         "T_o2c in the camera frame, about the camera origin)",
     )
+    prior_rotation_scale: float = Field(
+        0.3, gt=0, description="the rotation block of every prior's information diagonal, relative to the translation "
+        "block (1 = the paper's isotropic diagonal; 1e5 in both claims 0.18 deg and 3.2 mm, the simulator's refined poses "
+        "err 0.3 deg and 1.3 mm per axis: docs/fusion.md)",
+    )
     motion_edges: bool = Field(
         True, description="between-factors of the smoother's own frame-to-frame motion, with the information of its "
         "RTS cross-covariances (refined.npz cov_cross_gtsam), between consecutive frames whose priors are both reliable: "
         "the smoothed poses' errors are correlated in time, which independent priors cannot say",
     )
-    motion_information_scale: float = Field(1.0, gt=0, description="scale of the motion edges' information")
+    motion_information_scale: float = Field(
+        2.5, gt=0, description="scale of the motion edges' information (NEES of the increments against the simulator's truth: "
+        "median 2.2-2.8 where chi2_6 has 5.35, i.e. the smoother's covariance overstates their noise 2-2.4x)",
+    )
     symmetry_align: bool = Field(
         True, description="objects with a continuous symmetry: rotate each absolute prior about the symmetry axis into "
         "the relative edges' angle before fusing (the angle is unobservable to the absolute estimator; docs/fusion.md)",

@@ -313,7 +313,7 @@ def fuse(
     try:
         for rnd in range(1, (rp.max_rounds if rp.enabled else 1) + 1):
             lam = lam_now()
-            node_info = prior_information(T_abs, lam, gp.prior_frame)
+            node_info = prior_information(T_abs, lam, gp.prior_frame, gp.prior_rotation_scale)
             if dirty:
                 g = graph_now(node_info, lam)
                 res = solve(g, frames, X, params.lm)
@@ -367,7 +367,7 @@ def fuse(
                 break
         if not converged:  # the last round changed weights: solve once more so the output matches them
             lam = lam_now()
-            node_info = prior_information(T_abs, lam, gp.prior_frame)
+            node_info = prior_information(T_abs, lam, gp.prior_frame, gp.prior_rotation_scale)
             g = graph_now(node_info, lam)
             res = solve(g, frames, X, params.lm)
             X = res.X
@@ -383,7 +383,7 @@ def fuse(
     if anchors is not None and params.anchors.enabled:
         lam = lam_now()
         anchor_list, res_a, g_a = anchor_unobserved(anchors, params, frames, X, T_abs, has_abs, level, ei, ej, notes,
-                                     lambda: graph_now(prior_information(T_abs, lam, gp.prior_frame), lam), witnessed)
+                                     lambda: graph_now(prior_information(T_abs, lam, gp.prior_frame, gp.prior_rotation_scale), lam), witnessed)
         if res_a is not None:
             res, g = res_a, g_a
             X = res.X

@@ -24,8 +24,10 @@ from dynopets.fusion.text import frame_ranges  # noqa: F401  (re-exported)
 from dynopets.geometry.se3 import adjoint, inv_T
 
 
-def prior_information(T_o2c: NDArray[np.float64], lam: NDArray[np.float64], frame: str) -> NDArray[np.float64]:
-    """6x6 prior information in the node tangent from an isotropic diagonal.
+def prior_information(
+    T_o2c: NDArray[np.float64], lam: NDArray[np.float64], frame: str, rot_scale: float = 1.0,
+) -> NDArray[np.float64]:
+    """6x6 prior information in the node tangent from a diagonal ``lam * diag(s, s, s, 1, 1, 1)``.
 
     Parameters
     ----------
@@ -34,24 +36,26 @@ def prior_information(T_o2c: NDArray[np.float64], lam: NDArray[np.float64], fram
     lam : ndarray, shape (N,)
         Diagonal value (1/rad^2 and 1/m^2); 0 gives a zero matrix.
     frame : {'object', 'camera'}
-        ``'camera'``: ``lam * I`` directly on the node tangent (left perturbation of
-        ``T_o2c`` about the camera origin). ``'object'``: ``lam * I`` on the right
+        ``'camera'``: ``D = lam * diag(s, s, s, 1, 1, 1)`` directly on the node tangent (left
+        perturbation of ``T_o2c`` about the camera origin). ``'object'``: ``D`` on the right
         perturbation ``T_o2c @ exp(eta)`` (about the object origin). With
-        ``xi = -Ad(T_o2c) @ eta`` the node information is
-        ``Ad(T_c2o)^T @ (lam I) @ Ad(T_c2o)``.
+        ``xi = -Ad(T_o2c) @ eta`` the node information is ``Ad(T_c2o)^T @ D @ Ad(T_c2o)``.
+    rot_scale : float
+        ``s``: the rotation block's information relative to the translation block's (1 = the
+        paper's isotropic diagonal).
 
     Returns
     -------
     info : ndarray, shape (N, 6, 6)
     """
     lam = np.asarray(lam, dtype=np.float64)
-    eye = np.broadcast_to(np.eye(6), (len(lam), 6, 6))
+    D = np.diag(np.r_[np.full(3, float(rot_scale)), np.ones(3)])
     if frame == "camera":
-        return lam[:, None, None] * eye
+        return lam[:, None, None] * np.broadcast_to(D, (len(lam), 6, 6))
     if frame != "object":
         raise FusionError(f"prior_frame must be 'object' or 'camera', got {frame!r}")
     A = adjoint(inv_T(T_o2c))
-    return lam[:, None, None] * np.einsum("nki,nkj->nij", A, A)
+    return lam[:, None, None] * np.einsum("nki,kl,nlj->nij", A, D, A)
 
 
 def components(frames: NDArray[np.int64], ei: NDArray[np.int64], ej: NDArray[np.int64]) -> NDArray[np.int64]:
