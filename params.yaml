@@ -102,7 +102,7 @@ sim:
   ct_occluded_drift_px: 0.6  # random-walk step while occluded (px)
   ct_recover: 0.7  # fraction of the occlusion error kept per frame after re-appearing
   ct_vis_flip_prob: 0.02  # probability of a wrong visibility flag
-  ct_depth_tol_m: 0.004  # z-buffer tolerance of the visibility test (m)
+  ct_depth_tol_m: 0.001  # a track point is visible when its camera ray first hits the object within this of it (m)
   write_gt_rgb_depth: false  # write ground_truth/depth_rgb/ (uint16, 0.1 mm, RGB camera)
   write_workers: 2  # threads encoding images (per render process)
   render_workers: 2  # processes rendering frames in parallel (output is identical)

@@ -144,7 +144,10 @@ class SimParams(Section):
     ct_occluded_drift_px: float = Field(0.6, ge=0, description="random-walk step while occluded (px)")
     ct_recover: float = Field(0.7, ge=0, le=1, description="fraction of the occlusion error kept per frame after re-appearing")
     ct_vis_flip_prob: float = Field(0.02, ge=0, le=0.5, description="probability of a wrong visibility flag")
-    ct_depth_tol_m: float = Field(0.004, gt=0, description="z-buffer tolerance of the visibility test (m)")
+    ct_depth_tol_m: float = Field(
+        0.001, gt=0, description="visibility of a track point: the first surface on the camera ray through it is the object, "
+        "at most this far from the point (m)",
+    )
 
     # ---------------------------------------------------------------- outputs
     write_gt_rgb_depth: bool = Field(False, description="write ground_truth/depth_rgb/ (uint16, 0.1 mm, RGB camera)")

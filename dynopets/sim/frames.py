@@ -92,19 +92,45 @@ class FrameResults:
 
 
 def _project(K: Arr, T_o2c: Arr, pts: Arr) -> tuple[Arr, Arr]:
+    """Pixels (P, 2) and camera-frame points (P, 3) of object-frame points."""
     pc = pts @ T_o2c[:3, :3].T + T_o2c[:3, 3]
+    uv = (pc[:, :2] / pc[:, 2:3]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    return uv, pc
+
+
+def _visible(renderer: Renderer, T_c2m: Arr, pc: Arr, uv: Arr, size: tuple[int, int], obj: int, tol: float) -> NDArray[np.bool_]:
+    """Which track points the RGB camera sees: inside the image, and the first surface on the camera ray
+    through the point is the object, within ``tol`` of the point.
+
+    The ray is cast through the point itself, not through the pixel it falls in: a z-buffer lookup needs a
+    tolerance for the surface's slope across a pixel, and the one used before (4 mm + 1 % of z, 12.7 mm at
+    0.87 m) called points behind a mug's 10 mm base or its walls visible.
+
+    Parameters
+    ----------
+    renderer : Renderer
+        Posed for the frame.
+    T_c2m : ndarray, shape (4, 4)
+        RGB camera pose.
+    pc : ndarray, shape (P, 3)
+        Points in the camera frame (m).
+    uv : ndarray, shape (P, 2)
+        Their projections (px).
+    size : (int, int)
+        ``(W, H)``.
+    obj : int
+        Body id of the object.
+    tol : float
+        Distance (m) between the first hit and the point (float32 ray casting: 1 mm is ample).
+    """
+    W, H = size
     z = pc[:, 2]
-    uv = (pc[:, :2] / z[:, None]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-    return uv, z
-
-
-def _visible(uv: Arr, z: Arr, zbuf: NDArray, gid: NDArray, obj: int, tol: float) -> NDArray[np.bool_]:
-    H, W = zbuf.shape
-    u = np.rint(uv[:, 0]).astype(np.int64)
-    v = np.rint(uv[:, 1]).astype(np.int64)
-    inside = (u >= 0) & (u < W) & (v >= 0) & (v < H) & (z > 0)
-    uc, vc = np.clip(u, 0, W - 1), np.clip(v, 0, H - 1)
-    return inside & (gid[vc, uc] == obj) & (np.abs(zbuf[vc, uc] - z) < tol + 0.01 * z)
+    inside = (uv[:, 0] >= -0.5) & (uv[:, 0] < W - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] < H - 0.5) & (z > 0)
+    vis = np.zeros(len(pc), bool)
+    if inside.any():
+        zh, g = renderer.first_hit(pc[inside], T_c2m)
+        vis[inside] = (g == obj) & (np.abs(zh - z[inside]) < tol)
+    return vis
 
 
 def _write_gt_depth(path: Path, z: NDArray) -> None:
@@ -156,7 +182,7 @@ def render_frames(root: Path, job: FrameJob, renderer: Renderer, p: SimParams, s
 
     if track:  # query points come from the first frame, whichever rows this call renders
         _, z0, g0 = rgb_view(0)
-        res.points_o = _sample_queries(g0 == job.object_id, z0, job.K_rgb, job.T_o2c[0], p.ct_points,
+        res.points_o = _sample_queries(g0 == job.object_id, z0, centre_samples(dirs_rgb, ss), job.T_o2c[0], p.ct_points,
                                        np.random.default_rng([seed, S_QUERY]))
         if res.points_o is not None:
             res.uv_true = np.zeros((n, len(res.points_o), 2))
@@ -184,9 +210,9 @@ def render_frames(root: Path, job: FrameJob, renderer: Renderer, p: SimParams, s
                     pending.append(pool.submit(write_mask, root / "masks", idx, noisy))
                     pending.append(pool.submit(write_mask, root / "ground_truth" / "masks", idx, exact))
                 if res.points_o is not None:
-                    uv, zp = _project(job.K_rgb, job.T_o2c[k], res.points_o)
+                    uv, pc = _project(job.K_rgb, job.T_o2c[k], res.points_o)
                     res.uv_true[k] = uv
-                    res.vis_true[k] = _visible(uv, zp, z_rgb, gid, job.object_id, p.ct_depth_tol_m)
+                    res.vis_true[k] = _visible(renderer, job.T_c2m[k], pc, uv, (W, H), job.object_id, p.ct_depth_tol_m)
             if p.write_gt_rgb_depth:
                 pending.append(pool.submit(_write_gt_depth, root / "ground_truth" / "depth_rgb" / f"{idx:06d}.png", z_rgb))
             if len(pending) > 24:
@@ -215,15 +241,18 @@ def merge_results(parts: list[tuple[Sequence[int], FrameResults]]) -> FrameResul
     return out
 
 
-def _sample_queries(exact: NDArray[np.bool_], z: NDArray, K: Arr, T_o2c: Arr, n: int,
+def _sample_queries(exact: NDArray[np.bool_], z: NDArray, dirs: NDArray, T_o2c: Arr, n: int,
                     rng: np.random.Generator) -> Arr | None:
-    """Query points: random object pixels of the first frame, lifted to the object frame, shape (n, 3)."""
+    """Query points: random object pixels of the first frame, lifted to the object frame, shape (n, 3).
+
+    Each is lifted along the very ray whose hit gave its depth (``dirs``: the pixels' centre-sample
+    directions, z = 1), so it lies on the surface and :func:`_visible` can test it exactly.
+    """
     v, u = np.nonzero(exact)
     if len(u) == 0:
         return None
     pick = rng.choice(len(u), size=n, replace=len(u) < n)
-    u, v = u[pick].astype(np.float64), v[pick].astype(np.float64)
-    zz = z[v.astype(int), u.astype(int)].astype(np.float64)
-    pc = np.stack([(u - K[0, 2]) / K[0, 0] * zz, (v - K[1, 2]) / K[1, 1] * zz, zz], 1)
+    u, v = u[pick], v[pick]
+    pc = dirs[v, u].astype(np.float64) * z[v, u].astype(np.float64)[:, None]
     Tinv = inv_T(T_o2c)
     return pc @ Tinv[:3, :3].T + Tinv[:3, 3]

@@ -153,6 +153,32 @@ class Renderer:
                 rgb[sel] = self._shade(int(g), sel, o, d, inv_len, z, fn, fdot, prim, bary)
         return View(z.reshape(H, W), gid.reshape(H, W), cos.reshape(H, W), None if rgb is None else rgb.reshape(H, W, 3))
 
+    def first_hit(self, points_c: NDArray, T_c2m: NDArray) -> tuple[NDArray, NDArray]:
+        """First surface on the camera ray through each camera-frame point.
+
+        Parameters
+        ----------
+        points_c : ndarray, shape (N, 3)
+            Points in the camera frame (m), ``z > 0``.
+        T_c2m : ndarray, shape (4, 4)
+            Camera pose in the world.
+
+        Returns
+        -------
+        z : ndarray, shape (N,), float32
+            z-depth of the first hit (inf where none).
+        gid : ndarray, shape (N,), int32
+            Body id hit first (``NO_HIT`` where none).
+        """
+        pc = np.asarray(points_c, dtype=np.float64)
+        d = (pc / pc[:, 2:3]) @ T_c2m[:3, :3].T  # z = 1 in the camera: t_hit is the z-depth
+        rays = np.empty((len(pc), 6), np.float32)
+        rays[:, :3] = T_c2m[:3, 3]
+        rays[:, 3:] = d
+        res = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=self.nthreads)
+        gid = self._gid_map[np.minimum(res["geometry_ids"].numpy(), np.uint32(len(self._gid_map) - 1))]
+        return res["t_hit"].numpy(), gid
+
     def _shade(self, g: int, sel, o, d, inv_len, z, fn, fdot, prim, bary) -> F32:
         """Lambert + ambient + head light for the hits ``sel`` on body ``g``, shape (len(sel), 3)."""
         b = self.bodies[g]
