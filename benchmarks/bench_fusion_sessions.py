@@ -1,7 +1,8 @@
 """Fusion acceptance on simulator sessions (issue 8): fused vs refined vs raw, and reliability vs injected frames.
 
 The acceptance set: 3 seeds x 3 built-in objects (mug, can = symmetric, camera) plus one real YCB scan
-(``/work/shared/data/ycb/035_power_drill``), at a modest size (default 240 frames, 320x240). Each session is
+(``/work/shared/data/ycb/035_power_drill``), 240 frames each at the sensor's 640x480 (``--width 320 --height 240``
+gives the quicker, coarser set used until session 5; about 7 min for the ten at 640x480). Each session is
 simulated once and annotated once with the per-session flow (imported FoundationPose-style poses and
 CoTracker-style tracks, the default parameters; no rrd/MP4), and the flow's fusion inputs (refined poses,
 relative edges, canonical model, raw estimates) are kept under ``--root``. Afterwards ``--fuse-only`` re-runs
@@ -166,8 +167,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", type=Path, default=ROOT / "data" / "bench_fusion_sessions")
     ap.add_argument("--frames", type=int, default=240)
-    ap.add_argument("--width", type=int, default=320)
-    ap.add_argument("--height", type=int, default=240)
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--fuse-only", action="store_true", help="only re-run fusion on stored inputs")
     ap.add_argument("--resmooth", action="store_true", help="also re-run the smoother on the stored raw estimates first")
     ap.add_argument("--no-ycb", action="store_true")
