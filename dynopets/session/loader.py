@@ -230,7 +230,7 @@ class Session:
         p = self.rgb_path(i)
         img = cv2.imread(str(p), cv2.IMREAD_COLOR)
         if img is None:
-            raise SessionError(f"{p}: frame {int(self._index[i])}: RGB image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}")
+            raise self._rgb_error(i, "missing or unreadable")
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
     def rgb_size(self, i: int) -> tuple[int, int]:
@@ -243,13 +243,15 @@ class Session:
         """
         from dynopets.session.imageheader import ImageHeaderError, image_size
 
-        p = self.rgb_path(i)
         try:
-            return image_size(p)
+            return image_size(self.rgb_path(i))
         except OSError:
-            raise SessionError(f"{p}: frame {int(self._index[i])}: RGB image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}") from None
+            raise self._rgb_error(i, "missing or unreadable") from None
         except ImageHeaderError as e:
-            raise SessionError(f"{p}: frame {int(self._index[i])}: RGB image unreadable: {e}; re-export the frame or drop it from {FRAMES_CSV}") from None
+            raise self._rgb_error(i, f"unreadable: {e}") from None
+
+    def _rgb_error(self, i: int, what: str) -> SessionError:
+        return SessionError(f"{self.rgb_path(i)}: frame {int(self._index[i])}: RGB image {what}; re-export the frame or drop it from {FRAMES_CSV}")
 
     def depth_raw(self, i: int) -> NDArray[np.uint16]:
         """Raw uint16 depth of frame ``i`` in the depth camera, shape (Hd, Wd)."""

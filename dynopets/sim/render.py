@@ -130,13 +130,8 @@ class Renderer:
         R = T_c2m[:3, :3].astype(np.float32)
         o = T_c2m[:3, 3].astype(np.float32)
         d = flat @ R.T
-        rays = np.empty((len(d), 6), np.float32)
-        rays[:, :3] = o
-        rays[:, 3:] = d
-        res = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=self.nthreads)
+        res, gid = self._cast_rays(o, d)
         z = res["t_hit"].numpy()
-        # Embree's invalid id (2^32 - 1) is clipped onto the last LUT entry, which is NO_HIT
-        gid = self._gid_map[np.minimum(res["geometry_ids"].numpy(), np.uint32(len(self._gid_map) - 1))]
         hit = gid >= 0
         fn = res["primitive_normals"].numpy()
         fdot = np.einsum("ij,ij->i", fn, d) * inv_len
@@ -172,12 +167,18 @@ class Renderer:
         """
         pc = np.asarray(points_c, dtype=np.float64)
         d = (pc / pc[:, 2:3]) @ T_c2m[:3, :3].T  # z = 1 in the camera: t_hit is the z-depth
-        rays = np.empty((len(pc), 6), np.float32)
-        rays[:, :3] = T_c2m[:3, 3]
+        res, gid = self._cast_rays(T_c2m[:3, 3], d)
+        return res["t_hit"].numpy(), gid
+
+    def _cast_rays(self, o: NDArray, d: NDArray) -> tuple[dict, NDArray]:
+        """Open3D's ray cast from origin ``o`` (3,) along ``d`` (N, 3) (as float32), and the body id hit per ray."""
+        rays = np.empty((len(d), 6), np.float32)
+        rays[:, :3] = o
         rays[:, 3:] = d
         res = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=self.nthreads)
+        # Embree's invalid id (2^32 - 1) is clipped onto the last LUT entry, which is NO_HIT
         gid = self._gid_map[np.minimum(res["geometry_ids"].numpy(), np.uint32(len(self._gid_map) - 1))]
-        return res["t_hit"].numpy(), gid
+        return res, gid
 
     def _shade(self, g: int, sel, o, d, inv_len, z, fn, fdot, prim, bary) -> F32:
         """Lambert + ambient + head light for the hits ``sel`` on body ``g``, shape (len(sel), 3)."""
