@@ -107,28 +107,30 @@ def correlation_moments(
     J = residual_jacobian(M, p)
     L = np.linalg.cholesky(Lam)
     r = p @ M[:3, :3].T + M[:3, 3] - q
-    u = np.einsum("nji,nj->ni", L, r) / np.sqrt(s2)
-    U = w[:, None, None] * np.einsum("nki,nkj->nij", J, L)  # (n, 6, 3)
+    u = np.matmul(L.transpose(0, 2, 1), r[:, :, None])[:, :, 0] / np.sqrt(s2)  # L_k^T r_k / s
+    JtL = np.matmul(J.transpose(0, 2, 1), L)  # (n, 6, 3) = J_k^T L_k
+    U = w[:, None, None] * JtL
     D = cdist(uv, uv)
-    Bm = [np.einsum("nik,njk->ij", U, U)]
+    Uf = U.transpose(1, 0, 2).reshape(6, 3 * n)
+    Bm = [Uf @ Uf.T]
     Ua = np.ascontiguousarray(U.transpose(2, 1, 0))  # (3, 6, n): U[:, :, a].T per axis a
-    for ell in lengths_px:
-        R = np.exp(-D / ell)
-        np.fill_diagonal(R, 0.0)
-        UR = (Ua.reshape(18, n) @ R).reshape(3, 6, n)
-        Bm.append(sum(UR[a] @ Ua[a].T for a in range(3)))
+    Rs = [np.exp(-D / ell) for ell in lengths_px]  # correlation bases R_m(k, l), diagonal 1
+    for R in Rs:
+        UR = (Ua.reshape(18, n) @ R).reshape(3, 6, n)  # the diagonal (k = l) is taken out below
+        Bm.append(sum(UR[a] @ Ua[a].T for a in range(3)) - Bm[0])
     # absorption-aware prediction (on a subsample when n is large): with the whitened Jacobian
     # Jw (3m x 6), H = Jw G^-1, G = Jw^T Jw, the residual covariance under K = R (x) I_3 is
     # (I - P) K (I - P), P = H Jw^T; only its 3x3 block traces are needed, all O(m^2).
     sub = np.arange(n) if n <= max_points else np.sort(rng.choice(n, max_points, replace=False))
     m = len(sub)
-    Jw3 = np.sqrt(w[sub])[:, None, None] * np.einsum("nji,njk->nik", L[sub], J[sub])  # (m, 3, 6) = L^T J
-    G = np.einsum("kac,kad->cd", Jw3, Jw3)
+    Jw3 = np.sqrt(w[sub])[:, None, None] * JtL[sub].transpose(0, 2, 1)  # (m, 3, 6) = L^T J
+    G = Jw3.reshape(-1, 6).T @ Jw3.reshape(-1, 6)
     try:
-        H3 = np.einsum("kac,cd->kad", Jw3, np.linalg.inv(G))
+        H3 = Jw3 @ np.linalg.inv(G)
     except np.linalg.LinAlgError:
         H3 = np.zeros_like(Jw3)
-    Ds = D[np.ix_(sub, sub)]
+    full = m == n
+    Ds = D if full else D[np.ix_(sub, sub)]
     iu = np.triu_indices(m, 1)
     b = _bins(Ds[iu], bin_edges_px)
     nb = len(bin_edges_px)
@@ -139,7 +141,7 @@ def correlation_moments(
     pred = np.zeros((nb + 1, len(lengths_px) + 1))
     Ja = [np.ascontiguousarray(Jw3[:, a, :]) for a in range(3)]  # (m, 6) per axis a
     Ha = [np.ascontiguousarray(H3[:, a, :]) for a in range(3)]
-    for k, R in enumerate([np.eye(m)] + [np.exp(-Ds / ell) for ell in lengths_px]):
+    for k, R in enumerate([np.eye(m)] + (Rs if full else [np.exp(-Ds / ell) for ell in lengths_px])):
         # per axis a (K = R (x) I_3): S_a = Jw_a^T R (6, m); HS = sum_a H_a S_a; Y = sum_a S_a Jw_a;
         # HYH = sum_a H_a Y H_a^T; all matrix products (BLAS)
         S = [J_.T @ R for J_ in Ja]

@@ -39,7 +39,34 @@ def point_information(R: NDArray, Sp: NDArray, Sq: NDArray) -> NDArray:
     Lam : ndarray, shape (n, 3, 3)
     """
     C = R @ Sp @ R.T + Sq
-    return np.linalg.inv(C)
+    return inv_sym3(C)
+
+
+def inv_sym3(C: NDArray) -> NDArray:
+    """Inverses of symmetric 3x3 matrices by the adjugate (several times faster than ``np.linalg.inv``
+    on many small matrices; the same to rounding for well-conditioned ones).
+
+    Parameters
+    ----------
+    C : ndarray, shape (n, 3, 3)
+        Symmetric positive definite (only the upper triangle is read).
+
+    Returns
+    -------
+    Cinv : ndarray, shape (n, 3, 3)
+    """
+    a, b, c = C[:, 0, 0], C[:, 0, 1], C[:, 0, 2]
+    d, e, f = C[:, 1, 1], C[:, 1, 2], C[:, 2, 2]
+    A, B, G = d * f - e * e, c * e - b * f, b * e - c * d
+    D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * A + b * B + c * G
+    out = np.stack([A, B, G, B, D, E, G, E, F], axis=-1).reshape(-1, 3, 3)
+    return out / det[:, None, None]
+
+
+def mahalanobis2(r: NDArray, Lam: NDArray) -> NDArray:
+    """``r_k^T Lam_k r_k`` per row, shape (n,), for ``r`` (n, 3) and ``Lam`` (n, 3, 3)."""
+    return np.einsum("ni,ni->n", np.matmul(Lam, r[:, :, None])[:, :, 0], r)
 
 
 def residual_jacobian(M: NDArray, p: NDArray) -> NDArray:
@@ -80,7 +107,7 @@ def normal_equations(M: NDArray, p: NDArray, q: NDArray, Lam: NDArray, w: NDArra
     """
     J = residual_jacobian(M, p)
     r = p @ M[:3, :3].T + M[:3, 3] - q
-    LJ = Lam @ J  # (n, 3, 6)
-    A = np.einsum("n,nki,nkj->ij", w, J, LJ)
-    b = np.einsum("n,nki,nk->i", w, LJ, r)
+    WLJ = (w[:, None, None] * np.matmul(Lam, J)).reshape(-1, 6)  # (3 n, 6): w_k Lam_k J_k stacked
+    A = J.reshape(-1, 6).T @ WLJ
+    b = WLJ.T @ r.reshape(-1)
     return 0.5 * (A + A.T), b

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dynopets.geometry.se3 import make_T, se3_exp
-from dynopets.relative.information import CHI2_3_MEDIAN, normal_equations, point_information
+from dynopets.relative.information import CHI2_3_MEDIAN, mahalanobis2, normal_equations, point_information
 
 
 def kabsch(p: NDArray, q: NDArray, w: NDArray | None = None) -> tuple[NDArray, NDArray]:
@@ -58,8 +58,8 @@ def kabsch(p: NDArray, q: NDArray, w: NDArray | None = None) -> tuple[NDArray, N
 
 def _residual_norms(R: NDArray, t: NDArray, p: NDArray, q: NDArray) -> NDArray:
     """|R_h p_k + t_h - q_k| for hypotheses h, shape (H, n)."""
-    y = np.einsum("hij,nj->hni", R, p) + t[:, None, :]
-    return np.linalg.norm(y - q[None], axis=-1)
+    d = np.matmul(p, R.transpose(0, 2, 1)) + (t[:, None, :] - q[None])  # (H, n, 3)
+    return np.sqrt(np.einsum("hni,hni->hn", d, d))
 
 
 def ransac_rigid(
@@ -192,7 +192,7 @@ def refine(
         for _ in range(iters):
             Lam = point_information(M[:3, :3], Sp, Sq)
             r = p @ M[:3, :3].T + M[:3, 3] - q
-            d2 = np.einsum("ni,nij,nj->n", r, Lam, r)
+            d2 = mahalanobis2(r, Lam)
             if inl.sum() < 3:
                 break
             s2 = max(float(np.median(d2[inl])) / CHI2_3_MEDIAN, 1e-300)
@@ -206,11 +206,11 @@ def refine(
             except np.linalg.LinAlgError:
                 break
             M = se3_exp(-delta) @ M
-            if np.abs(delta).max() < 1e-10:
+            if np.abs(delta).max() < 1e-8:
                 break
         Lam = point_information(M[:3, :3], Sp, Sq)
         r = p @ M[:3, :3].T + M[:3, 3] - q
-        d2 = np.einsum("ni,nij,nj->n", r, Lam, r)
+        d2 = mahalanobis2(r, Lam)
         if inl.sum() < 3:
             break
         s2 = max(float(np.median(d2[inl])) / CHI2_3_MEDIAN, 1e-300)
@@ -221,7 +221,7 @@ def refine(
     w = inl.astype(np.float64)
     Lam = point_information(M[:3, :3], Sp, Sq)
     r = p @ M[:3, :3].T + M[:3, 3] - q
-    d2 = np.einsum("ni,nij,nj->n", r, Lam, r)
+    d2 = mahalanobis2(r, Lam)
     if huber_k is not None and inl.sum() >= 3:
         d = np.sqrt(d2 / s2)
         w = w * np.where(d <= huber_k, 1.0, huber_k / np.maximum(d, 1e-300))
