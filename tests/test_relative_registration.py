@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from dynopets.geometry.se3 import inv_T, make_T, se3_exp, se3_log
 from dynopets.relative.config import RelativeParams
-from dynopets.relative.information import normal_equations, point_information, residual_jacobian
+from dynopets.relative.information import inv_sym3, mahalanobis2, normal_equations, point_information, residual_jacobian
 from dynopets.relative.registration import kabsch, ransac_rigid, refine
 from dynopets.relative.solve import FrameObs, solve_edge
 
@@ -112,6 +112,28 @@ def test_jacobian_matches_numerical_derivative_in_the_between_factor_tangent():
     b2 = sum(J[k].T @ Lam[k] @ r[k] for k in range(len(p)))
     np.testing.assert_allclose(A, A2, rtol=1e-10)
     np.testing.assert_allclose(b, b2, rtol=1e-10, atol=1e-12)
+
+
+def test_fast_kernels_match_their_textbook_forms():
+    """The adjugate inverse, the batched Mahalanobis distance and the BLAS normal equations against
+    np.linalg.inv and explicit per-point sums."""
+    rng = np.random.default_rng(3)
+    n = 40
+    B = rng.normal(size=(n, 3, 3))
+    C = B @ B.transpose(0, 2, 1) + 0.1 * np.eye(3)
+    np.testing.assert_allclose(inv_sym3(C), np.linalg.inv(C), rtol=1e-9, atol=1e-9)
+    r = rng.normal(size=(n, 3))
+    Lam = np.linalg.inv(C)
+    np.testing.assert_allclose(mahalanobis2(r, Lam), [r[k] @ Lam[k] @ r[k] for k in range(n)], rtol=1e-12)
+    M = make_T(Rotation.from_rotvec(rng.normal(size=3) * 0.3).as_matrix(), rng.normal(size=3) * 0.1)
+    p, q, w = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rng.uniform(0.2, 1.0, n)
+    A, b = normal_equations(M, p, q, Lam, w)
+    J = residual_jacobian(M, p)
+    res = p @ M[:3, :3].T + M[:3, 3] - q
+    A_ref = sum(w[k] * J[k].T @ Lam[k] @ J[k] for k in range(n))
+    b_ref = sum(w[k] * J[k].T @ Lam[k] @ res[k] for k in range(n))
+    np.testing.assert_allclose(A, A_ref, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(b, b_ref, rtol=1e-10, atol=1e-10)
 
 
 def test_refine_minimises_the_mahalanobis_cost():
