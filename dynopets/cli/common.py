@@ -10,6 +10,7 @@ from typing import Any
 
 import typer
 from rich.console import Console
+from rich.text import Text
 
 from dynopets.config import Params, load_params
 
@@ -31,7 +32,9 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         try:
             return fn(*args, **kwargs)
         except (ValueError, FileNotFoundError, FileExistsError) as e:
-            console.print(f"[bold red]error:[/] {e}", highlight=False, markup=True)
+            # the message as is: no markup parsing of its text ("[N]" in a shape), no hard line breaks
+            # inside a path (the terminal wraps it; a pasted path stays whole)
+            console.print(Text.assemble(("error:", "bold red"), f" {e}"), highlight=False, soft_wrap=True)
             sys.exit(2)
 
     return wrapper
