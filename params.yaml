@@ -376,7 +376,7 @@ relative:
   use_mask: true
   mask_dilate_px: 3
   # edges and registration
-  skips: [2, 5]              # skip edges (i, i+k) besides the consecutive ones
+  skips: [2, 5, 10, 20]      # skip edges (i, i+k) besides the consecutive ones; 10 and 20 span the estimator's wander (docs/fusion.md)
   workers: 2                 # worker processes for the edges (row ranges; the result is identical)
   min_rows_per_worker: 100   # shorter sessions run in-process (process start-up ~2 s)
   ransac_iters: 200

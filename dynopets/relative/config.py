@@ -82,7 +82,7 @@ class RelativeParams(Section):
     use_mask: bool = Field(True, description="use a track in a frame only inside the (dilated) object mask")
     mask_dilate_px: int = Field(3, ge=0, description="dilation of the mask for the edge stage")
     # edges
-    skips: list[int] = Field(default_factory=lambda: [2, 5], description="skip edges (i, i+k) besides consecutive ones")
+    skips: list[int] = Field(default_factory=lambda: [2, 5, 10, 20], description="skip edges (i, i+k) besides consecutive ones")
     workers: int = Field(2, ge=1, description="worker processes for the edges (row ranges; identical result)")
     min_rows_per_worker: int = Field(100, ge=1, description="sessions shorter than workers x this run in-process")
     ransac_iters: int = Field(200, ge=1, description="3-point RANSAC hypotheses per edge")
