@@ -569,7 +569,8 @@ flow:
   task_threads: 2  # threads of the per-session task runner (release runs with one core per session: 1)
   write_rrd: true
   write_video: true
-  video_preset: veryfast  # x264 preset of overlay.mp4
+  video_preset: ultrafast  # x264 preset of overlay.mp4 (ultrafast encodes 3.5x faster than veryfast; docs/flow.md)
+  video_crf: 20  # x264 constant rate factor (lower = better, larger): with ultrafast about the size veryfast gave at 15
 
 dataset:  # the sessions of a release: read by dvc.yaml (foreach) and `dynopets dataset ...`
   sessions_dir: data/sessions  # raw sessions (DVC-tracked): <sessions_dir>/<name>

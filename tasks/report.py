@@ -83,7 +83,7 @@ def box_size(model: Path) -> np.ndarray:
     return hi - lo
 
 
-@stage_task("diagnostics", version="4")
+@stage_task("diagnostics", version="5")
 def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges: Path, fused: Path, model: Path,
                       flow: FlowParams, view: ViewParams) -> None:
     """``session.rrd`` (rerun) and ``overlay.mp4`` with every source's reprojected box."""
@@ -100,7 +100,7 @@ def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges:
         sources["gt"] = gt
     write_diagnostics(session, out / "session.rrd" if flow.write_rrd else None, out / "overlay.mp4" if flow.write_video else None,
                       sources, size, d["levels"], d["series"], every_nth=view.every_nth_frame, jpeg_quality=view.jpeg_quality,
-                      video_preset=flow.video_preset)
+                      video_preset=flow.video_preset, video_crf=flow.video_crf)
 
 
 def stage_notes(stages: dict[str, Path | None]) -> dict[str, list[str]]:

@@ -22,4 +22,5 @@ class FlowParams(Section):
     write_rrd: bool = Field(True, description="write the rerun recording session.rrd")
     write_video: bool = Field(True, description="write the box overlay overlay.mp4")
     video_preset: Literal["ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow"] = Field(
-        "veryfast", description="x264 preset of overlay.mp4 (slower = smaller file, same quality setting)")
+        "ultrafast", description="x264 preset of overlay.mp4 (slower = smaller file, same quality setting)")
+    video_crf: int = Field(20, ge=0, le=51, description="x264 constant rate factor of overlay.mp4 (lower = better, larger; 23 = x264's default)")

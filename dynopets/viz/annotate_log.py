@@ -40,7 +40,8 @@ def write_diagnostics(
     series: dict[str, NDArray[np.float64]] | None = None,
     every_nth: int = 1,
     jpeg_quality: int = 85,
-    video_preset: str = "veryfast",
+    video_preset: str = "ultrafast",
+    video_crf: int = 20,
     progress: bool = False,
 ) -> None:
     """Write the rerun recording and/or the MP4 overlay in one pass over the frames.
@@ -68,6 +69,8 @@ def write_diagnostics(
         Of the rerun overlay images.
     video_preset : str
         x264 preset of the MP4 (``ultrafast`` ... ``veryslow``).
+    video_crf : int
+        x264 constant rate factor of the MP4 (0-51, lower = better and larger).
     """
     s = Session(session)
     series = series or {}
@@ -82,8 +85,9 @@ def write_diagnostics(
 
         mp4 = Path(mp4)
         tmp_v = mp4.with_name(f".{mp4.stem}.partial.mp4")
-        writer = imageio.get_writer(str(tmp_v), fps=s.meta.sensor.fps, codec="libx264", quality=7, macro_block_size=16,
-                                    ffmpeg_params=["-threads", "1", "-preset", video_preset], ffmpeg_log_level="error")
+        writer = imageio.get_writer(str(tmp_v), fps=s.meta.sensor.fps, codec="libx264", quality=None, macro_block_size=16,
+                                    ffmpeg_params=["-threads", "1", "-preset", video_preset, "-crf", str(int(video_crf))],
+                                    ffmpeg_log_level="error")
     bar, task = _progress(s.n_frames, f"diagnostics {s.name}", progress)
     ok = False
     try:
