@@ -8,7 +8,7 @@ from dynopets.fusion.config import FusionParams
 from tasks.cache import stage_task
 
 
-@stage_task("fuse", version="6")
+@stage_task("fuse", version="7")
 def fuse_stage(out: Path, session: Path, refined: Path, edges: Path, model: Path, obj_id: int, params: FusionParams) -> None:
     """Fuse; writes ``fusion/`` (fused TUM, per-frame weights and flags, covariances, report).
 

@@ -15,7 +15,7 @@ from dynopets.config import load_params
 from dynopets.fusion.fuse import fuse
 from dynopets.fusion.precision import chain_precision
 from dynopets.fusion.synth import make_problem, pose_errors
-from dynopets.geometry.se3 import adjoint, inv_T, se3_exp
+from dynopets.geometry.se3 import adjoint, inv_T, make_T, se3_exp, se3_log, so3_exp
 from dynopets.relative.edges import RelativeEdges
 
 P = load_params().fusion
@@ -181,3 +181,46 @@ def test_smoother_rejected_frames_take_the_smoothers_information(tmp_path):
     off = P.model_copy(update={"graph": P.graph.model_copy(update={"rejected_smoother_information": False})})
     r0 = fuse(ap, pr.edges, off, K=pr.K, box_corners_o=pr.corners)
     assert r0.information[10] == pytest.approx(P.graph.unreliable_information)
+
+
+def _relative_only_vs_fixed_gauge(n: int, rel_mm: float, rel_deg: float) -> tuple[float, float]:
+    """Max rotation (rad) / translation (m) difference between ``relative_only`` and an independent
+    Gauss-Newton solve of the same edges with the first frame held exactly (gtsam.NonlinearEquality)."""
+    from dynopets.fusion.fuse import _edges_arrays
+    from dynopets.fusion.reliability import relative_only
+
+    pr = make_problem(n, seed=11, outlier_rate=0.0, n_bursts=0, skips=(1, 2, 5, 10, 20), rel_mm=rel_mm, rel_deg=rel_deg)
+    ei, ej, Z, L = _edges_arrays(pr.edges)
+    frames = np.arange(n)
+    T_abs = pr.abs_poses.T_o2c.copy()
+    T_abs[1:] = T_abs[1:] @ make_T(so3_exp(np.array([0.3, -0.2, 0.1])), np.array([0.05, 0.02, -0.04]))  # poor starts
+    T_rel, comp = relative_only(frames, T_abs, ei, ej, Z, L, P)
+    assert (comp == 0).all()
+    g = gtsam.NonlinearFactorGraph()
+    X_abs = inv_T(T_abs)
+    g.add(gtsam.NonlinearEqualityPose3(0, gtsam.Pose3(X_abs[0])))
+    for a, b, z, info in zip(ei, ej, Z, L):
+        g.add(gtsam.BetweenFactorPose3(int(a), int(b), gtsam.Pose3(z), gtsam.noiseModel.Gaussian.Information(info)))
+    init = gtsam.Values()
+    X = X_abs[0]
+    init.insert(0, gtsam.Pose3(X))
+    for k in range(1, n):  # chain the consecutive edges
+        e = int(np.flatnonzero((ei == k - 1) & (ej == k))[0])
+        X = X @ Z[e]
+        init.insert(k, gtsam.Pose3(X))
+    gp = gtsam.GaussNewtonParams()
+    gp.setMaxIterations(50)
+    gp.setRelativeErrorTol(1e-14)
+    gp.setAbsoluteErrorTol(1e-14)
+    sol = gtsam.GaussNewtonOptimizer(g, init, gp).optimize()
+    ref = np.array([inv_T(sol.atPose3(k).matrix()) for k in range(n)])
+    d = np.array([se3_log(inv_T(a) @ b) for a, b in zip(T_rel, ref)])
+    return float(np.abs(d[:, :3]).max()), float(np.abs(d[:, 3:]).max())
+
+
+def test_relative_only_converges_to_the_fixed_gauge_solution():
+    """The gauge prior of the relative-only solve must be hard enough that no near-null direction remains
+    for Levenberg-Marquardt to crawl along: its result equals the exactly-fixed-gauge solution."""
+    rot, trans = _relative_only_vs_fixed_gauge(500, 0.1, 0.02)
+    assert rot < np.radians(1e-4)
+    assert trans < 1e-6

@@ -74,8 +74,11 @@ def relative_only(
     anchor &= deg > 0
     X_abs = inv_T(T_o2c_abs)
     X0 = initial_values(frames, X_abs, anchor, ei, ej, Z)
+    # a hard gauge: 1e3 x the edges' typical information (an information of 1 left the gauge a near-null
+    # direction next to edges of 1e4-1e8, and Levenberg-Marquardt crawled along it to the iteration cap)
+    gauge = 1e3 * max(float(np.median(np.abs(np.diagonal(info, axis1=1, axis2=2)).max(axis=1))), 1.0)
     g = build_graph(
-        frames, X_abs, prior_information(T_o2c_abs, anchor.astype(float), "camera"), anchor, ei, ej, Z, info,
+        frames, X_abs, prior_information(T_o2c_abs, gauge * anchor.astype(float), "camera"), anchor, ei, ej, Z, info,
         params.graph.model_copy(update={"robust_kernel": "none", "relative_robust_kernel": "none"}),  # Gaussian: s0 needs it
     )
     used = deg > 0
