@@ -383,6 +383,8 @@ relative:
   ransac_inlier_m: 0.005
   ransac_min_side_m: 0.01
   min_inliers: 15
+  long_edge_frames: 10        # edges spanning at least this many frames are long ...
+  long_min_inliers: 30        # ... and need this many inliers (at 320x240 14-19 % of the long edges under 30 were > 3 deg wrong)
   min_inlier_ratio: 0.5
   refine_iters: 10           # Mahalanobis Gauss-Newton iterations (0 = Kabsch only)
   huber: true

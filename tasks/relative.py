@@ -27,7 +27,7 @@ def tracks_stage(out: Path, session: Path, source: str, params: RelativeParams) 
     tr.save(out / "tracks.npz")
 
 
-@stage_task("edges", version="2")
+@stage_task("edges", version="3")
 def edges_stage(out: Path, session: Path, tracks: Path, params: RelativeParams, seed: int) -> None:
     """Relative edges ``edges.npz`` (RelativeEdges) with information matrices."""
     from dynopets.relative.build import build_edges, session_seed

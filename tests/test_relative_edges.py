@@ -153,3 +153,19 @@ def test_params_yaml_lists_every_relative_field():
     assert set(raw) == set(RelativeParams.model_fields)
     assert set(raw["tracker"]) == set(TrackerParams.model_fields)
     assert set(raw["noise"]) == set(NoiseParams.model_fields)
+
+
+def test_long_edges_need_more_inliers():
+    """An edge spanning at least long_edge_frames rows needs long_min_inliers; shorter ones min_inliers."""
+    rng = np.random.default_rng(5)
+    T_o2c = _trajectory(T=12)
+    obs = _observations(T_o2c, rng, n=22)  # 22 clean tracks per frame
+    p = RelativeParams(skips=[2, 10], min_inliers=15, long_edge_frames=10, long_min_inliers=30)
+    e = build_edges_from_obs(lambda r: obs[r], np.arange(12), np.arange(12) / 15.0, p).edges
+    long_ = (e.j - e.i) >= 10
+    assert long_.sum() == 2 and not e.accepted[long_].any()
+    assert all(str(r).startswith("few_inliers: ") and " < 30 " in str(r) for r in np.asarray(e.reason)[long_])
+    assert e.accepted[~long_].all()
+    e2 = build_edges_from_obs(lambda r: obs[r], np.arange(12), np.arange(12) / 15.0,
+                              p.model_copy(update={"long_min_inliers": 15})).edges
+    assert e2.accepted.all()

@@ -89,6 +89,8 @@ class RelativeParams(Section):
     ransac_inlier_m: float = Field(0.005, gt=0, description="RANSAC inlier threshold on |R p + t - q| (m)")
     ransac_min_side_m: float = Field(0.01, gt=0, description="a 3-point sample needs all sides and its height above this (m)")
     min_inliers: int = Field(15, ge=3, description="reject an edge with fewer inliers")
+    long_edge_frames: int = Field(10, ge=1, description="edges spanning at least this many frames are long")
+    long_min_inliers: int = Field(30, ge=3, description="reject a long edge with fewer inliers")
     min_inlier_ratio: float = Field(0.5, ge=0, le=1, description="reject an edge with a lower inlier ratio")
     refine_iters: int = Field(10, ge=0, description="Gauss-Newton iterations of the Mahalanobis refinement (0 = Kabsch only)")
     huber: bool = Field(True, description="Huber-reweight the refinement (IRLS)")

@@ -141,8 +141,9 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
             np.asarray(params.corr_bin_edges_px, np.float64), params.corr_max_points, rng,
         )
     kw = dict(n_inliers=k, rmse=rmse, inliers=inl, residual=resid, s2=s2)
-    if k < params.min_inliers:
-        return _reject(f"few_inliers: {k} < {params.min_inliers} (of {n} common tracks)", ids, M, **kw)
+    min_k = params.long_min_inliers if b.row - a.row >= params.long_edge_frames else params.min_inliers
+    if k < min_k:
+        return _reject(f"few_inliers: {k} < {min_k} (of {n} common tracks)", ids, M, **kw)
     ratio = k / n
     if ratio < params.min_inlier_ratio:
         return _reject(f"low_inlier_ratio: {ratio:.2f} < {params.min_inlier_ratio:.2f} ({k} of {n})", ids, M, **kw)
