@@ -184,22 +184,29 @@ def refine(
     -------
     result : Refined
     """
+    def residuals(M: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """Pair information, residuals and squared Mahalanobis distances at ``M``."""
+        Lam = point_information(M[:3, :3], Sp, Sq)
+        r = p @ M[:3, :3].T + M[:3, 3] - q
+        return Lam, r, mahalanobis2(r, Lam)
+
+    def huber(w: NDArray, d2: NDArray, s2: float) -> NDArray:
+        d = np.sqrt(d2 / s2)
+        return w * np.where(d <= huber_k, 1.0, huber_k / np.maximum(d, 1e-300))
+
     M = np.array(M, np.float64)
     inl = np.asarray(inliers, bool).copy()
     w = inl.astype(np.float64)
     s2 = 1.0
     for _round in range(3 if iters > 0 else 0):
         for _ in range(iters):
-            Lam = point_information(M[:3, :3], Sp, Sq)
-            r = p @ M[:3, :3].T + M[:3, 3] - q
-            d2 = mahalanobis2(r, Lam)
+            Lam, r, d2 = residuals(M)
             if inl.sum() < 3:
                 break
             s2 = max(float(np.median(d2[inl])) / CHI2_3_MEDIAN, 1e-300)
             w = inl.astype(np.float64)
             if huber_k is not None:
-                d = np.sqrt(d2 / s2)
-                w = w * np.where(d <= huber_k, 1.0, huber_k / np.maximum(d, 1e-300))
+                w = huber(w, d2, s2)
             A, b = normal_equations(M, p, q, Lam, w)
             try:
                 delta = -np.linalg.solve(A, b)
@@ -208,9 +215,7 @@ def refine(
             M = se3_exp(-delta) @ M
             if np.abs(delta).max() < 1e-8:
                 break
-        Lam = point_information(M[:3, :3], Sp, Sq)
-        r = p @ M[:3, :3].T + M[:3, 3] - q
-        d2 = mahalanobis2(r, Lam)
+        Lam, r, d2 = residuals(M)
         if inl.sum() < 3:
             break
         s2 = max(float(np.median(d2[inl])) / CHI2_3_MEDIAN, 1e-300)
@@ -219,12 +224,9 @@ def refine(
             break
         inl = new
     w = inl.astype(np.float64)
-    Lam = point_information(M[:3, :3], Sp, Sq)
-    r = p @ M[:3, :3].T + M[:3, 3] - q
-    d2 = mahalanobis2(r, Lam)
+    Lam, r, d2 = residuals(M)
     if huber_k is not None and inl.sum() >= 3:
-        d = np.sqrt(d2 / s2)
-        w = w * np.where(d <= huber_k, 1.0, huber_k / np.maximum(d, 1e-300))
+        w = huber(w, d2, s2)
     n = int(inl.sum())
     dof = 3 * n - 6
     s2_final = float((w * d2).sum() / dof) if dof > 0 else np.inf
