@@ -26,6 +26,15 @@ module removes them without changing what the flow does or records:
    run reports to it exactly as it would to an ephemeral server. It is stopped
    at exit (and, on Linux, when this process dies).
 
+3. **No migration check on a home known to be migrated.** A home seeded from
+   the template, or one whose server already migrated it, gets the marker
+   ``$PREFECT_HOME/.dynopets-migrated`` holding the Prefect version. A server
+   started on a marked home of the same version skips Alembic's upgrade check
+   and the block-type registration (Prefect's documented settings
+   ``PREFECT_API_DATABASE_MIGRATE_ON_START`` and
+   ``PREFECT_API_BLOCKS_REGISTER_ON_START``): both are no-ops there, and cost
+   about 1 s of the server's boot. Another Prefect version migrates as before.
+
 Nothing here runs when ``PREFECT_API_URL`` is already set (a ``prefect server
 start`` of your own, Prefect Cloud, or the release flow's shared API) or when
 ``PREFECT_API_DATABASE_CONNECTION_URL`` is set.
@@ -87,6 +96,44 @@ def _copy_db(src: Path, dst: Path, rollback_journal: bool = False) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def _marker(db: Path) -> Path:
+    return db.parent / ".dynopets-migrated"
+
+
+def _mark_migrated(db: Path) -> None:
+    """Record that ``db`` holds this Prefect version's schema and block types (atomic, best effort)."""
+    m = _marker(db)
+    tmp = m.with_name(f"{m.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        tmp.write_text(version("prefect") + "\n")
+        os.replace(tmp, m)
+    except OSError:  # read-only home: the next server only checks the migrations again
+        tmp.unlink(missing_ok=True)
+
+
+def is_migrated(db: Path) -> bool:
+    """True if ``db`` was seeded from this version's template or migrated by a server of this version."""
+    try:
+        return db.exists() and _marker(db).read_text().strip() == version("prefect")
+    except OSError:
+        return False
+
+
+def server_env(db: Path, base: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment of the private local server on the home database ``db``.
+
+    UI, analytics and the services below are always off; the migration settings keep a value the user set.
+    """
+    env = dict(os.environ if base is None else base, PREFECT_SERVER_UI_ENABLED="false", PREFECT_SERVER_ANALYTICS_ENABLED="false")
+    # the services Prefect's ephemeral server does not run either (nothing here is scheduled, deployed,
+    # paused or run by workers); it keeps the event, task-run-recorder, trigger and log services
+    env.update({f"PREFECT_SERVER_SERVICES_{name}_ENABLED": "false" for name in _SERVICES_OFF})
+    if is_migrated(db):
+        env.setdefault("PREFECT_API_DATABASE_MIGRATE_ON_START", "false")
+        env.setdefault("PREFECT_API_BLOCKS_REGISTER_ON_START", "false")
+    return env
+
+
 def seed_home() -> bool:
     """Seed a fresh ``PREFECT_HOME`` from the template; True if it was seeded."""
     db = _home_db()
@@ -96,6 +143,7 @@ def seed_home() -> bool:
     if tpl.exists():
         try:
             _copy_db(tpl, db)
+            _mark_migrated(db)
             return True
         except (sqlite3.Error, OSError):  # a damaged template: Prefect migrates from scratch
             pass
@@ -140,10 +188,7 @@ def _die_with_parent() -> None:  # pragma: no cover  (runs in the child between 
 def _launch() -> None:
     port = _free_port()
     url = f"http://127.0.0.1:{port}/api"
-    env = dict(os.environ, PREFECT_SERVER_UI_ENABLED="false", PREFECT_SERVER_ANALYTICS_ENABLED="false")
-    # the services Prefect's ephemeral server does not run either (nothing here is scheduled, deployed,
-    # paused or run by workers); it keeps the event, task-run-recorder, trigger and log services
-    env.update({f"PREFECT_SERVER_SERVICES_{name}_ENABLED": "false" for name in _SERVICES_OFF})
+    env = server_env(_server["db"])
     log = Path(os.environ["PREFECT_HOME"]) / "server.log"
     with open(log, "ab") as fh:
         proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1", "--port", str(port)],
@@ -221,6 +266,8 @@ def wait(while_waiting: Iterable[Callable[[], object]] = ()) -> None:
                 if r.status == 200:
                     _server["healthy"] = True
                     save_template(_server["db"])
+                    if not is_migrated(_server["db"]):  # it migrated the home on start (a server that fails to does not answer)
+                        _mark_migrated(_server["db"])
                     return
         except OSError:
             pass

@@ -107,6 +107,8 @@ def test_template_once_then_seeded_homes_and_server_stopped(tmp_path):
     assert _rows(home2, "flow_run") == 1
     assert templates[0].stat().st_mtime_ns == mtime, "the template is written once"
     assert sorted(x.name for x in tpl.iterdir()) == [templates[0].name], "seeding must not leave journal files"
+    for home in (home1, home2):  # migrated by the first server, seeded from the template: both marked
+        assert _server_mod().is_migrated(home)
 
 
 @pytest.mark.slow
@@ -153,3 +155,31 @@ def test_seed_home_copies_template_and_never_overwrites(tmp_path, monkeypatch):
     (home / "prefect.db").unlink()
     monkeypatch.setenv("PREFECT_API_URL", "http://127.0.0.1:1/api")
     assert not _server.seed_home() and not (home / "prefect.db").exists()
+
+
+def test_migration_check_skipped_only_on_a_marked_home_of_this_version(tmp_path, monkeypatch):
+    from importlib.metadata import version
+
+    from tasks import _server
+
+    db = tmp_path / "home" / "prefect.db"
+    db.parent.mkdir()
+    flags = ("PREFECT_API_DATABASE_MIGRATE_ON_START", "PREFECT_API_BLOCKS_REGISTER_ON_START")
+    base = {"PATH": "/bin"}
+    assert not any(f in _server.server_env(db, base) for f in flags), "no database yet: the server must migrate"
+    db.write_bytes(b"")
+    assert not any(f in _server.server_env(db, base) for f in flags), "an unmarked home must be migrated"
+    (db.parent / ".dynopets-migrated").write_text("0.0.1\n")
+    assert not any(f in _server.server_env(db, base) for f in flags), "a home of another Prefect version must be migrated"
+    _server._mark_migrated(db)
+    assert (db.parent / ".dynopets-migrated").read_text().strip() == version("prefect")
+    env = _server.server_env(db, base)
+    assert all(env[f] == "false" for f in flags)
+    assert env["PREFECT_SERVER_UI_ENABLED"] == "false" and env["PATH"] == "/bin"
+    assert _server.server_env(db, {**base, flags[0]: "true"})[flags[0]] == "true", "a user setting wins"
+
+
+def _server_mod():
+    from tasks import _server
+
+    return _server
