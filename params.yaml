@@ -112,6 +112,7 @@ check:
   mocap_max_gap_s: 0.1
   frame_gap_factor: 3.0
   min_mask_pixels: 1
+  frame_cache: true  # annotate: keep the decoded depth and masks in the check's stage folder (~190 MB / 500 frames)
 
 view:
   every_nth_frame: 1

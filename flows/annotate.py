@@ -98,7 +98,7 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     # everything that reads the session's frames waits for the check to pass
     cad_f = cad_stage.submit(store=store, scan=session / obj.scan, category=obj.category.value, name=obj.name,
                              obj_id=obj.id, units=obj.scan_units.value, params=P.cad)
-    run("check", check_f)
+    frames = run("check", check_f)  # its folder holds the decoded frame cache (check.frame_cache)
     trk_f = tracks_stage.submit(store=store, session=session, source=trk_src, params=P.relative)
     raw_f = None  # an import does not need the CAD model; the built-in estimator does
     if abs_src != "builtin":
@@ -124,21 +124,23 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
         if name == "cad" and abs_src == "builtin":
             futs["absolute"] = absolute_stage.submit(store=store, session=session, source=abs_src, model=done["cad"], params=P.absolute)
         if name == "tracks":
-            futs["edges"] = edges_stage.submit(store=store, session=session, tracks=done["tracks"], params=P.relative, seed=P.seed)
+            futs["edges"] = edges_stage.submit(store=store, session=session, tracks=done["tracks"], params=P.relative, seed=P.seed,
+                                               frames=frames)
         if name in ("cad", "absolute") and "cad" in done and "absolute" in done:
             futs["smooth"] = smooth_stage.submit(store=store, session=session, raw=done["absolute"], model=done["cad"], obj_id=obj.id,
-                                                 params=P.absolute)
+                                                 params=P.absolute, frames=frames)
     model, raw, refined, edges = done["cad"], done["absolute"], done["smooth"], done["edges"]
     fused = run("fuse", fuse_stage.submit(store=store, session=session, refined=refined, edges=edges, model=model, obj_id=obj.id,
-                                         params=P.fusion))
+                                         params=P.fusion, frames=frames))
     diag_f = diagnostics_stage.submit(store=store, session=session, raw=raw, refined=refined, edges=edges, fused=fused,
-                                      model=model, flow=P.flow, view=P.view)
+                                      model=model, flow=P.flow, view=P.view, frames=frames)
     sync = run("sync", sync_f) if sync_f is not None else None
     diag = run("diagnostics", diag_f)
     timing["total"] = {"wall_s": round(time.perf_counter() - t_start, 3), "flow_started_after_s": since_process_start}
     stages = {"raw": raw, "refined": refined, "edges": edges, "fused": fused, "model": model, "sync": sync, "diagnostics": diag}
-    # the digest covers every parameter that affects results (not where caches and artifacts live)
-    P_results = P.model_copy(update={"flow": P.flow.model_copy(update={"cache_dir": "", "artifacts_dir": ""})})
+    # the digest covers every parameter that affects results (not where caches and artifacts live, nor the frame cache)
+    P_results = P.model_copy(update={"flow": P.flow.model_copy(update={"cache_dir": "", "artifacts_dir": ""}),
+                                     "check": P.check.model_copy(update={"frame_cache": True})})
     return export_artifacts(dest, session, stages, timing, params_digest(P_results))
 
 

@@ -34,9 +34,13 @@ def absolute_stage(out: Path, session: Path, source: str, model: Path | None, pa
     (out / "absolute.json").write_text(json.dumps({"source": source, "warnings": warnings}, indent=2) + "\n")
 
 
-@stage_task("smooth", version="5")
-def smooth_stage(out: Path, session: Path, raw: Path, model: Path | None, obj_id: int, params: AbsoluteParams) -> None:
-    """Depth check, then outlier-gated, symmetry-aware smoothing; writes ``refined/`` (and ``refined/depth_check.csv``)."""
+@stage_task("smooth", version="6")
+def smooth_stage(out: Path, session: Path, raw: Path, model: Path | None, obj_id: int, params: AbsoluteParams,
+                 frames: Path | None = None) -> None:
+    """Depth check, then outlier-gated, symmetry-aware smoothing; writes ``refined/`` (and ``refined/depth_check.csv``).
+
+    ``frames``: the check stage folder (its frame cache, if any, replaces PNG decoding).
+    """
     from dynopets.absolute.depthcheck import smooth_with_depth_check
     from dynopets.absolute.estimates import AbsoluteEstimates
     from dynopets.absolute.outputs import write_result
@@ -48,5 +52,5 @@ def smooth_stage(out: Path, session: Path, raw: Path, model: Path | None, obj_id
     if model is not None:
         sym = SymmetryGroup.from_models_info(model / "model" / "models_info.json", obj_id)
         mesh = model / "model" / "model.obj"
-    res, check = smooth_with_depth_check(est, params, sym, Session(session), mesh)
+    res, check = smooth_with_depth_check(est, params, sym, Session(session, frames=frames), mesh)
     write_result(res, out / "refined", plot=True, depth_check=check)

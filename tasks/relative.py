@@ -27,14 +27,17 @@ def tracks_stage(out: Path, session: Path, source: str, params: RelativeParams) 
     tr.save(out / "tracks.npz")
 
 
-@stage_task("edges", version="3")
-def edges_stage(out: Path, session: Path, tracks: Path, params: RelativeParams, seed: int) -> None:
-    """Relative edges ``edges.npz`` (RelativeEdges) with information matrices."""
+@stage_task("edges", version="4")
+def edges_stage(out: Path, session: Path, tracks: Path, params: RelativeParams, seed: int, frames: Path | None = None) -> None:
+    """Relative edges ``edges.npz`` (RelativeEdges) with information matrices.
+
+    ``frames``: the check stage folder (its frame cache, if any, replaces PNG decoding).
+    """
     from dynopets.relative.build import build_edges, session_seed
     from dynopets.relative.tracks import Tracks
     from dynopets.session import Session
 
-    s = Session(session)
+    s = Session(session, frames=frames)
     tr = Tracks.load(tracks / "tracks.npz")
     res = build_edges(s, tr, params, seed=session_seed(seed, s.name))
     res.edges.save(out / "edges.npz")

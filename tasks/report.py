@@ -83,11 +83,15 @@ def box_size(model: Path) -> np.ndarray:
     return hi - lo
 
 
-@stage_task("diagnostics", version="5")
+@stage_task("diagnostics", version="6")
 def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges: Path, fused: Path, model: Path,
-                      flow: FlowParams, view: ViewParams) -> None:
-    """``session.rrd`` (rerun) and ``overlay.mp4`` with every source's reprojected box."""
+                      flow: FlowParams, view: ViewParams, frames: Path | None = None) -> None:
+    """``session.rrd`` (rerun) and ``overlay.mp4`` with every source's reprojected box.
+
+    ``frames``: the check stage folder (its frame cache, if any, replaces PNG decoding of depth and masks).
+    """
     from dynopets.metrics.session_eval import ground_truth_in_model_frame
+    from dynopets.session import Session
     from dynopets.viz.annotate_log import write_diagnostics
 
     d = load_sources(session, raw, refined, edges, fused)
@@ -98,7 +102,7 @@ def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges:
     gt = ground_truth_in_model_frame(session, d["frame_index"], T_s2o)
     if gt is not None:
         sources["gt"] = gt
-    write_diagnostics(session, out / "session.rrd" if flow.write_rrd else None, out / "overlay.mp4" if flow.write_video else None,
+    write_diagnostics(Session(session, frames=frames), out / "session.rrd" if flow.write_rrd else None, out / "overlay.mp4" if flow.write_video else None,
                       sources, size, d["levels"], d["series"], every_nth=view.every_nth_frame, jpeg_quality=view.jpeg_quality,
                       video_preset=flow.video_preset, video_crf=flow.video_crf)
 

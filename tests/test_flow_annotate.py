@@ -35,8 +35,9 @@ def sim_session(tmp_path_factory) -> Path:
     return simulate_session(root / "sess", sim, frames=36, seed=4, object_name="mug")
 
 
-def _params_file(folder: Path, cache: Path, **fusion_graph) -> Path:
+def _params_file(folder: Path, cache: Path, frame_cache: bool = True, **fusion_graph) -> Path:
     doc = yaml.safe_load((ROOT / "params.yaml").read_text())
+    doc["check"]["frame_cache"] = frame_cache
     doc["flow"]["cache_dir"] = str(cache)
     doc["flow"]["artifacts_dir"] = str(folder / "artifacts")
     doc["fusion"]["graph"].update(fusion_graph)
@@ -87,6 +88,19 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
     # and the unchanged parameters again: nothing new at all
     annotate_session(session=sim_session, params_file=p1)
     assert _stage_dirs(cache) == after
+
+
+def test_frame_cache_changes_no_artifact(sim_session, tmp_path):
+    """The stages read depth and masks from the check's frame cache or decode the PNGs: the same artifacts."""
+    from flows.annotate import annotate_session
+
+    on = annotate_session(session=sim_session, out=tmp_path / "on", params_file=_params_file(tmp_path, tmp_path / "c_on"))
+    check = next((tmp_path / "c_on" / "store" / "check").iterdir())
+    assert (check / "frames.json").exists(), "check.frame_cache: true must leave the cache in the check's folder"
+    off = annotate_session(session=sim_session, out=tmp_path / "off",
+                           params_file=_params_file(tmp_path, tmp_path / "c_off", frame_cache=False))
+    assert not list((tmp_path / "c_off" / "store" / "check").glob("*/frames.json"))
+    assert _digests(Path(on)) == _digests(Path(off))
 
 
 def test_sigkill_then_rerun_is_byte_identical(sim_session, tmp_path):

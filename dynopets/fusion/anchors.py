@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +42,9 @@ from dynopets.absolute.ekf import exp3
 from dynopets.absolute.model import ModelCloud, load_model_cloud
 from dynopets.fusion.config import AnchorParams
 from dynopets.geometry.se3 import adjoint, inv_T, rot_angle_deg
+
+if TYPE_CHECKING:
+    from dynopets.session.loader import Session
 
 Array = NDArray[np.float64]
 
@@ -242,17 +246,17 @@ class DepthAnchors:
 
     Parameters
     ----------
-    session : path
-        Session folder (depth, masks, sensor).
+    session : path or Session
+        Session folder (depth, masks, sensor), or an open session (e.g. with a frame cache).
     model_path : path
         Canonical mesh (frame o, metres).
     params : AnchorParams
     """
 
-    def __init__(self, session: str | os.PathLike, model_path: str | os.PathLike, params: AnchorParams):
-        from dynopets.session import Session
+    def __init__(self, session: str | os.PathLike | Session, model_path: str | os.PathLike, params: AnchorParams):
+        from dynopets.session.loader import as_session
 
-        self.s = Session(session)
+        self.s = as_session(session)
         self.p = params
         self.row = {int(f): r for r, f in enumerate(self.s.frame_ids)}
         # nearest-point grid: cells of grid_cell_m, reaching the ICP's widest correspondence distance

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,9 @@ from dynopets.fusion.residuals import box_corners
 from dynopets.fusion.errors import FusionError
 from dynopets.relative.edges import RelativeEdges
 
+if TYPE_CHECKING:
+    from dynopets.session.loader import Session
+
 OVERRIDES_FILE = "overrides.yaml"
 
 PathLike = str | os.PathLike
@@ -24,7 +28,7 @@ PathLike = str | os.PathLike
 
 def fuse_files(
     abs_path: PathLike, out: PathLike, params: FusionParams, edges_path: PathLike | None = None,
-    flags_path: PathLike | None = None, session: PathLike | None = None, overrides_path: PathLike | None = None,
+    flags_path: PathLike | None = None, session: PathLike | Session | None = None, overrides_path: PathLike | None = None,
     model: PathLike | None = None, box_size: tuple[float, float, float] | None = None, use_mask_flags: bool = True,
     progress: bool = False, symmetry: PathLike | None = None, obj_id: int | None = None,
 ) -> tuple[FusionResult, dict[str, Path]]:
@@ -41,7 +45,7 @@ def fuse_files(
         :class:`RelativeEdges` npz.
     flags_path : path, optional
         Smoother flags (CSV or JSON).
-    session : path, optional
+    session : path or Session, optional
         Session folder: RGB intrinsics, frame table, ``masks/flags.json`` and, when
         ``overrides_path`` is None, ``SESSION/overrides.yaml`` if it exists.
     overrides_path : path, optional
@@ -70,9 +74,9 @@ def fuse_files(
     K = frames = mflags = None
     if session is not None:
         from dynopets.masks.flags import read_mask_flags
-        from dynopets.session.loader import Session
+        from dynopets.session.loader import as_session
 
-        s = Session(session)
+        s = session = as_session(session)
         K, frames = s.K_rgb, (s.frame_ids, s.timestamps)
         if use_mask_flags:
             mflags = read_mask_flags(s)

@@ -335,7 +335,8 @@ def build_edges(
     if depth_fn is None and params.workers > 1 and session.n_frames >= 2 * params.min_rows_per_worker:
         from dynopets.relative.parallel import parallel_edge_loop
 
-        results, rows, n_points = parallel_edge_loop(session.root, tracks, params, _seed_base(seed), extent, params.workers)
+        results, rows, n_points = parallel_edge_loop(session.root, tracks, params, _seed_base(seed), extent, params.workers,
+                                                     frames=session.frames_dir)
         return finish_edges(results, rows, n_points, session.frame_ids, params, require_accepted)
     obs_fn = session_obs_fn(session, tracks, params, extent, depth_fn)
     return build_edges_from_obs(obs_fn, session.frame_ids, session.timestamps, params, seed, progress, require_accepted)

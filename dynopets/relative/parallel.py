@@ -26,12 +26,12 @@ def chunk_bounds(n_rows: int, workers: int) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
 
 
-def _chunk(root: str, tracks: Tracks, params: RelativeParams, base: list[int], extent: float | None,
+def _chunk(root: str, frames: str | None, tracks: Tracks, params: RelativeParams, base: list[int], extent: float | None,
            lo: int, hi: int) -> tuple[list[EdgeResult], list[tuple[int, int]], NDArray[np.int64]]:
     from dynopets.relative.build import edge_loop, session_obs_fn
     from dynopets.session.loader import Session
 
-    s = Session(root)
+    s = Session(root, frames=frames)
     obs_fn = session_obs_fn(s, tracks, params, extent)
     return edge_loop(obs_fn, s.frame_ids, s.timestamps, params, base, lo, hi)
 
@@ -43,8 +43,11 @@ def parallel_edge_loop(
     base: list[int],
     extent: float | None,
     workers: int,
+    frames: str | os.PathLike | None = None,
 ) -> tuple[list[EdgeResult], list[tuple[int, int]], NDArray[np.int64]]:
     """:func:`~dynopets.relative.build.edge_loop` over all rows of the session at ``root``, in ``workers`` processes.
+
+    ``frames``: the session's frame cache folder (:class:`~dynopets.session.loader.Session`), or None.
 
     Returns
     -------
@@ -57,7 +60,7 @@ def parallel_edge_loop(
     bounds = chunk_bounds(n, workers)
     # spawn: the caller may run in a thread pool (Prefect); forking a threaded process is unsafe
     with ProcessPoolExecutor(max_workers=len(bounds), mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(_chunk, str(root), tracks, params, base, extent, lo, hi) for lo, hi in bounds]
+        futs = [ex.submit(_chunk, str(root), None if frames is None else str(frames), tracks, params, base, extent, lo, hi) for lo, hi in bounds]
         parts = [f.result() for f in futs]
     results = [r for p in parts for r in p[0]]
     rows = [r for p in parts for r in p[1]]

@@ -110,7 +110,7 @@ def _check_mocap(s: Session, params: CheckParams, rep: CheckReport) -> None:
             )
 
 
-def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: bool) -> None:
+def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: bool, cache_dir: Path | None = None) -> None:
     sensor = s.meta.sensor
     want_rgb = (sensor.rgb.height, sensor.rgb.width)
     want_d = (sensor.depth.height, sensor.depth.width)
@@ -133,10 +133,18 @@ def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: b
             except SessionError as e:
                 return e
 
-        # the RGB size from the file's header (and its end marker): decoding every RGB frame cost ~1.3 s per 500
-        return (get(s.rgb_size, lambda a: a), get(s.depth_raw, lambda a: (a.shape, bool(a.any()))),
-                get(s.mask, lambda a: (a.shape, int(a.sum()))) if has_masks else None)
+        # the RGB size from the file's header (and its end marker): decoding every RGB frame cost ~1.3 s per 500;
+        # the decoded depth and mask are kept for the frame cache only
+        keep = writer is not None
+        return (get(s.rgb_size, lambda a: a), get(s.depth_raw, lambda a: (a.shape, bool(a.any()), a if keep else None)),
+                get(s.mask, lambda a: (a.shape, int(a.sum()), a if keep else None)) if has_masks else None)
 
+    writer = None
+    if cache_dir is not None:
+        from dynopets.session.framecache import FrameCacheWriter
+
+        writer = FrameCacheWriter(cache_dir, s.n_frames, want_d, want_rgb if has_masks else None)
+    complete = False
     try:
         # two threads decode (OpenCV releases the GIL); messages are composed here, in frame order
         for i, (rgb, dep, msk) in prefetched(facts, it, ahead=8, workers=2):
@@ -170,9 +178,14 @@ def _check_frames(s: Session, params: CheckParams, rep: CheckReport, progress: b
                         f"{s.mask_path(i)}: frame {fid}: mask is empty; re-run segmentation for this frame "
                         "or re-import masks (`dynopets import-masks`), which flags such frames"
                     )
+            if writer is not None and not rep.errors:  # after the first defect the cache is dropped anyway
+                writer.append(dep[2], msk[2] if has_masks else None)
             if bar is not None:
                 bar.advance(task)
+        complete = not rep.errors
     finally:
+        if writer is not None:
+            writer.close(complete)
         if bar is not None:
             bar.stop()
 
@@ -202,7 +215,8 @@ def _check_files(s: Session, rep: CheckReport) -> None:
             rep.errors.append(f"{s.root / rel}: estimates.{name} listed in session.yaml but missing")
 
 
-def check_session(root: str | os.PathLike, params: CheckParams | None = None, progress: bool = False) -> CheckReport:
+def check_session(root: str | os.PathLike, params: CheckParams | None = None, progress: bool = False,
+                  frame_cache: str | os.PathLike | None = None) -> CheckReport:
     """Validate a session folder.
 
     Parameters
@@ -213,6 +227,9 @@ def check_session(root: str | os.PathLike, params: CheckParams | None = None, pr
         Thresholds (``params.yaml`` section ``check``).
     progress : bool
         Show a progress bar while frames are decoded.
+    frame_cache : path, optional
+        An existing folder: keep the decoded depth and masks there
+        (:mod:`dynopets.session.framecache`), if the session has no defect.
 
     Returns
     -------
@@ -231,5 +248,5 @@ def check_session(root: str | os.PathLike, params: CheckParams | None = None, pr
     _check_timestamps(s, params, rep)
     _check_mocap(s, params, rep)
     _check_files(s, rep)
-    _check_frames(s, params, rep, progress)
+    _check_frames(s, params, rep, progress, None if frame_cache is None or rep.errors else Path(frame_cache))
     return rep

@@ -147,6 +147,11 @@ def read_mocap_csv(path: Path, name: str, unit_to_m: float = 1.0) -> MocapStream
     return MocapStream(name=name, t=arr[:, 0], T=T)
 
 
+def as_session(session: str | os.PathLike | Session) -> Session:
+    """``session`` itself if it is a :class:`Session` (e.g. one with a frame cache), else ``Session(session)``."""
+    return session if isinstance(session, Session) else Session(session)
+
+
 class Session:
     """A capture session folder, read lazily.
 
@@ -154,12 +159,21 @@ class Session:
     ----------
     root : path
         Session folder containing ``session.yaml``.
+    frames : path, optional
+        A folder holding the session's decoded frame cache (the check stage's,
+        :mod:`dynopets.session.framecache`): depth and masks are then read from it
+        (the same arrays, without PNG decoding). None, or a folder without a cache:
+        the PNGs are decoded.
     """
 
-    def __init__(self, root: str | os.PathLike):
+    def __init__(self, root: str | os.PathLike, frames: str | os.PathLike | None = None):
+        from dynopets.session.framecache import open_frame_cache
+
         self.root = Path(root)
         self.meta: SessionMeta = load_meta(self.root)
         self._index, self._t, self._rgb_files, self._depth_files = self._read_frames_csv()
+        self.frames_dir = None if frames is None else Path(frames)
+        self._cache = open_frame_cache(frames, self.n_frames)
 
     # ----------------------------------------------------------------- frames
     def _read_frames_csv(self) -> tuple[NDArray[np.int64], NDArray[np.float64], list[str], list[str]]:
@@ -255,6 +269,8 @@ class Session:
 
     def depth_raw(self, i: int) -> NDArray[np.uint16]:
         """Raw uint16 depth of frame ``i`` in the depth camera, shape (Hd, Wd)."""
+        if self._cache is not None:
+            return self._cache.depth_raw(i)
         p = self.depth_path(i)
         img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
         if img is None:
@@ -272,6 +288,8 @@ class Session:
         p = self.mask_path(i)
         if p is None:
             return None
+        if self._cache is not None and self._cache.has_masks:
+            return self._cache.mask(i)
         img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise SessionError(f"{p}: frame {int(self._index[i])}: mask missing or unreadable; re-import masks with `dynopets import-masks`")

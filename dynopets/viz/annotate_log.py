@@ -14,7 +14,7 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from dynopets.session.loader import Session
+from dynopets.session.loader import Session, as_session
 from dynopets.session.prefetch import prefetched
 from dynopets.viz.overlay import SOURCE_COLORS, overlay_frame
 from dynopets.viz.rr import open_recording, set_frame, trajectory, transform
@@ -31,7 +31,7 @@ def _progress(total: int, what: str, enabled: bool):
 
 
 def write_diagnostics(
-    session: str | os.PathLike,
+    session: str | os.PathLike | Session,
     rrd: str | os.PathLike | None,
     mp4: str | os.PathLike | None,
     sources: dict[str, NDArray[np.float64]],
@@ -52,7 +52,8 @@ def write_diagnostics(
 
     Parameters
     ----------
-    session : path
+    session : path or Session
+        Session folder, or an open session (e.g. with a frame cache).
     rrd, mp4 : path or None
         ``.rrd`` / ``.mp4`` to write; None = skip.
     sources : dict
@@ -72,7 +73,7 @@ def write_diagnostics(
     video_crf : int
         x264 constant rate factor of the MP4 (0-51, lower = better and larger).
     """
-    s = Session(session)
+    s = as_session(session)
     series = series or {}
     tmp_r = tmp_v = rec = writer = None
     if rrd is not None:
