@@ -73,10 +73,13 @@ def main() -> None:
         env = dict(os.environ, DYNOPETS_CACHE_DIR=str(work / "cache"))
         if a.fresh_prefect:
             env["DYNOPETS_PREFECT_TEMPLATE_DIR"] = str(work / "no-template")
+        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(sess), "--out", str(work / "out"), "--params", str(pf), *extra],
                        check=True, env=env, stderr=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
+        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # every process of the run (server, workers, ffmpeg) was waited for
+        cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         rep = json.loads((work / "out" / "report.json").read_text())
         n = rep["n_frames"]
@@ -84,7 +87,7 @@ def main() -> None:
         flow_s, start_s = tot["wall_s"], tot.get("flow_started_after_s")
         split = "" if start_s is None else f" = start-up {start_s:.1f} + flow {flow_s:.1f} + export/exit {wall - start_s - flow_s:.1f}"
         print(f"\n== {mode}: {n} frames in {wall:.1f} s (whole process{split}) = {n / wall:.1f} frames/s; "
-              f"flow alone {n / flow_s:.1f} frames/s; peak RSS of children so far {peak:.0f} MB; "
+              f"flow alone {n / flow_s:.1f} frames/s; CPU {cpu:.1f} s (user + system, all processes); peak RSS of children so far {peak:.0f} MB; "
               f"load average {os.getloadavg()[0]:.2f} at the end; Prefect {'fresh (no template)' if a.fresh_prefect else 'template-seeded'}")
         for k, v in rep["timing"].items():
             if k != "total":

@@ -78,6 +78,18 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
     rep = json.loads((Path(dest) / "report.json").read_text())
     assert set(rep["accuracy"]) == {"raw", "refined", "rel", "fused"}
     assert rep["accuracy"]["fused"]["n"] == rep["n_frames"]
+    # the rerun recording: images of every frame, each source's pose wherever it has one (columns)
+    from dynopets.viz.rr import rrd_summary
+
+    rows = rrd_summary(Path(dest) / "session.rrd")
+    n = rep["n_frames"]
+    assert rows["/camera/rgb/overlay"] == rows["/depth"] == rows["/camera/rgb/mask"] == n
+    assert 0 < rows["/camera/objects/gt"] <= n
+    for src in ("raw", "refined", "rel", "fused"):  # a TUM row per frame with a pose
+        tum = (Path(dest) / "trajectories" / f"{src}_T_o2c.tum").read_text().splitlines()
+        assert rows[f"/camera/objects/{src}"] == len([ln for ln in tum if ln and not ln.startswith("#")]), src
+    assert rows.get("/flags", 0) == rows.get("/series/flagged", 0)
+    assert rows["/series/prior_residual_mm"] > 0
     before = _stage_dirs(cache)
     # change one fusion parameter: only fuse and diagnostics are recomputed
     p2 = _params_file(tmp_path, cache, reliable_information=2e5)

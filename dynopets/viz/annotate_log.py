@@ -17,7 +17,8 @@ from numpy.typing import NDArray
 from dynopets.session.loader import Session, as_session
 from dynopets.session.prefetch import prefetched
 from dynopets.viz.overlay import SOURCE_COLORS, overlay_frame
-from dynopets.viz.rr import open_recording, set_frame, trajectory, transform
+from dynopets.geometry.quat import matrix_to_quat_xyzw
+from dynopets.viz.rr import open_recording, set_frame, trajectory
 
 
 def _progress(total: int, what: str, enabled: bool):
@@ -46,8 +47,9 @@ def write_diagnostics(
 ) -> None:
     """Write the rerun recording and/or the MP4 overlay in one pass over the frames.
 
-    Each frame is decoded and its overlay drawn once; the MP4 encoder (an ffmpeg child process)
-    runs in parallel with the Python work. Both files appear atomically (written under a
+    Each frame is decoded and its overlay drawn once, on two worker threads; the MP4 encoder (an
+    ffmpeg child process) runs in parallel with the Python work. Poses, series and flags of all
+    frames go to rerun as columns (one message per entity). Both files appear atomically (written under a
     temporary name, renamed at the end, removed on failure).
 
     Parameters
@@ -92,19 +94,25 @@ def write_diagnostics(
     bar, task = _progress(s.n_frames, f"diagnostics {s.name}", progress)
     ok = False
     try:
-        def load(i: int) -> tuple:
-            """The images frame ``i`` needs (decoded ahead, on a second thread)."""
-            want_img = rec is not None and i % every_nth == 0
-            rgb = s.rgb(i) if writer is not None or want_img else None
-            return want_img, rgb, s.mask(i) if want_img else None, s.depth_raw(i) if want_img else None
+        if rec is not None:  # every per-frame pose, series value and flag in one columnar message per entity
+            _log_columns(rec, s, sources, series, flags)
 
-        for i, (want_img, rgb, mask, depth) in prefetched(load, range(s.n_frames)):
-            img = None
-            if rgb is not None:
-                img = overlay_frame(rgb, {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
+        def load(i: int) -> tuple:
+            """Frame ``i``'s overlay (drawn, and JPEG-encoded for rerun), mask and depth; on a worker thread."""
+            want_img = rec is not None and i % every_nth == 0
+            img = jpeg = None
+            if writer is not None or want_img:
+                img = overlay_frame(s.rgb(i), {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
                                     label=f"frame {int(s.frame_ids[i])} {flags[i]}")
-            if rec is not None:
-                _log_frame(rec, s, i, sources, series, flags, img if want_img else None, jpeg_quality, mask, depth)
+                if want_img:
+                    jpeg = rr.Image(img).compress(jpeg_quality=jpeg_quality)
+            return img, jpeg, s.mask(i) if want_img else None, s.depth_raw(i) if want_img else None
+
+        # two threads decode, draw and encode (OpenCV and Pillow release the GIL) while this one logs and
+        # feeds the encoder; results come in frame order, so the files do not depend on the threads
+        for i, (img, jpeg, mask, depth) in prefetched(load, range(s.n_frames), ahead=6, workers=2):
+            if jpeg is not None:
+                _log_images(rec, s, i, jpeg, mask, depth)
             if writer is not None:
                 writer.append_data(img)
             if bar is not None:
@@ -135,21 +143,33 @@ def _log_static(rec, s: Session, sources: dict[str, NDArray[np.float64]]) -> Non
         rec.log(f"camera/trajectories/{name}", trajectory(T, SOURCE_COLORS.get(name, (200, 200, 200))), static=True)
 
 
-def _log_frame(rec, s: Session, i: int, sources: dict, series: dict, flags: list[str], img, jpeg_quality: int,
-               mask: NDArray[np.bool_] | None, depth_raw: NDArray[np.uint16] | None) -> None:
-    set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
+def _time_columns(s: Session, rows: NDArray[np.int64]) -> list:
+    return [rr.TimeColumn("frame", sequence=s.frame_ids[rows].astype(np.int64)),
+            rr.TimeColumn("device_time", duration=s.timestamps[rows].astype(np.float64))]
+
+
+def _log_columns(rec, s: Session, sources: dict, series: dict, flags: list[str]) -> None:
+    """Poses (``camera/objects/<source>``, finite frames only), series and flags of all frames, as columns."""
     for name, T in sources.items():
-        if np.isfinite(T[i]).all():
-            rec.log(f"camera/objects/{name}", transform(T[i]))
+        rows = np.flatnonzero(np.isfinite(T).all(axis=(1, 2)))
+        if len(rows):
+            rec.send_columns(f"camera/objects/{name}", indexes=_time_columns(s, rows),
+                             columns=rr.Transform3D.columns(translation=T[rows, :3, 3], quaternion=matrix_to_quat_xyzw(T[rows, :3, :3])))
     for name, v in series.items():
-        if np.isfinite(v[i]):
-            rec.log(f"series/{name}", rr.Scalars([float(v[i])]))
-    if flags[i]:
-        rec.log("flags", rr.TextLog(f"frame {int(s.frame_ids[i])}: {flags[i]}", level="WARN"))
-        rec.log("series/flagged", rr.Scalars([1.0]))
-    if img is not None:
-        rec.log("camera/rgb/overlay", rr.Image(img).compress(jpeg_quality=jpeg_quality))
-        if mask is not None:
-            rec.log("camera/rgb/mask", rr.SegmentationImage(mask.astype(np.uint8)))
-        # raw uint16 depth with its scale: half the bytes of float metres
-        rec.log("depth", rr.DepthImage(depth_raw, meter=1.0 / s.meta.sensor.depth_scale_m))
+        rows = np.flatnonzero(np.isfinite(v))
+        if len(rows):
+            rec.send_columns(f"series/{name}", indexes=_time_columns(s, rows), columns=rr.Scalars.columns(scalars=v[rows].astype(np.float64)))
+    rows = np.array([i for i, f in enumerate(flags) if f], dtype=np.int64)
+    if len(rows):
+        rec.send_columns("flags", indexes=_time_columns(s, rows),
+                         columns=rr.TextLog.columns(text=[f"frame {int(s.frame_ids[i])}: {flags[i]}" for i in rows], level=["WARN"] * len(rows)))
+        rec.send_columns("series/flagged", indexes=_time_columns(s, rows), columns=rr.Scalars.columns(scalars=np.ones(len(rows))))
+
+
+def _log_images(rec, s: Session, i: int, jpeg, mask: NDArray[np.bool_] | None, depth_raw: NDArray[np.uint16] | None) -> None:
+    set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
+    rec.log("camera/rgb/overlay", jpeg)
+    if mask is not None:
+        rec.log("camera/rgb/mask", rr.SegmentationImage(mask.astype(np.uint8)))
+    # raw uint16 depth with its scale: half the bytes of float metres
+    rec.log("depth", rr.DepthImage(depth_raw, meter=1.0 / s.meta.sensor.depth_scale_m))
