@@ -188,3 +188,34 @@ def test_slope_correction_only_up_to_slope_max_pixels():
     np.testing.assert_array_equal(register_depth(depth, Kd, T, Kc, size), off)
     on = register_depth(depth, Kd, T, Kc, size, RegistrationParams(slope_max_pixels=10**7))
     assert np.abs(on - off)[(on > 0) & (off > 0)].max() > 1e-4
+
+
+@pytest.mark.parametrize("params", [POINT, FOOT_NOFILTER, RegistrationParams(), RegistrationParams(bleed_filter="opening"),
+                                    RegistrationParams(slope_max_pixels=10**7)])
+@pytest.mark.parametrize("size", [(240, 320), (480, 640)])
+def test_roi_equals_the_full_warp_inside_and_is_zero_outside(params, size):
+    """A region of interest changes nothing inside it: the same values bit for bit (a ray-cast room)."""
+    H, W = size
+    Kd = K_matrix(0.62 * W, 0.5 * W - 2.3, 0.5 * H + 1.7)
+    Kc = K_matrix(0.88 * W, 0.5 * W + 1.1, 0.5 * H - 0.6)
+    T = make_T(so3_exp(np.array([0.004, -0.021, 0.003])), np.array([-0.032, -0.006, 0.0014]))
+    rng = np.random.default_rng(7)
+    d = rng.uniform(0.4, 2.5, (3 * H // 4, 3 * W // 4)).astype(np.float32)
+    d[d < 0.6] = 0  # holes
+    hd, wd = d.shape
+    d[hd // 3 : hd // 2, wd // 3 : wd // 2] = 0.45  # a near block: edges for the bleed filter and the z-buffer
+    full = register_depth(d, Kd, T, Kc, size, params)
+    vv, uu = np.nonzero(np.isclose(full, 0.45, atol=0.01))
+    assert len(uu) > 100, "the near block must be in view"
+    around = (int(uu.min()) - 9, int(vv.min()) - 7, int(uu.max()) + 12, int(vv.max()) + 5)  # the block's edges
+    rois = [(0, 0, W, H), around, (W - 60, H - 50, W + 40, H + 30), (-5, -9, 20, 11), (70, 70, 71, 71), (50, 50, 50, 90)]
+    for r in rois:
+        out = register_depth(d, Kd, T, Kc, size, params, roi=r)
+        u0, v0, u1, v1 = max(0, r[0]), max(0, r[1]), min(W, r[2]), min(H, r[3])
+        inside = np.zeros((H, W), bool)
+        inside[v0:v1, u0:u1] = True
+        assert np.array_equal(out[inside], full[inside]), r
+        assert not out[~inside].any(), r
+        if r == rois[1]:  # not vacuous: a region with depth, holes and the near block's edge
+            z = out[inside]
+            assert (z > 0).mean() > 0.2 and (z == 0).any() and np.isclose(z, 0.45, atol=0.01).any() and (z > 0.6).any()

@@ -35,9 +35,17 @@ def test_parallel_edges_identical_to_sequential(tmp_path: Path):
     seed = session_seed(P.seed, s.name)
     seq = build_edges(s, tr, P.relative.model_copy(update={"workers": 1}), seed=seed)
     par = build_edges(s, tr, P.relative.model_copy(update={"workers": 3, "min_rows_per_worker": 5}), seed=seed)
-    a, b = seq.edges, par.edges
-    assert len(a.i) == len(b.i) > 0
-    assert np.array_equal(a.i, b.i) and np.array_equal(a.j, b.j)
-    assert np.array_equal(a.Z, b.Z) and np.array_equal(a.info, b.info)
-    assert a.reason == b.reason
-    assert np.array_equal(seq.n_points, par.n_points)
+    # the default depth (registered only around each row's tracks) against the full warp of every frame
+    from dynopets.calib.depth_registration import register_depth
+
+    H, W = s.meta.sensor.rgb.height, s.meta.sensor.rgb.width
+    whole = build_edges(s, tr, P.relative.model_copy(update={"workers": 1}), seed=seed,
+                        depth_fn=lambda r: register_depth(s.depth(r), s.K_depth, s.T_d2c, s.K_rgb, (H, W)))
+    a = seq.edges
+    assert len(a.i) > 0 and a.reason.count("") > 0
+    for other in (par, whole):
+        b = other.edges
+        assert np.array_equal(a.i, b.i) and np.array_equal(a.j, b.j)
+        assert np.array_equal(a.Z, b.Z) and np.array_equal(a.info, b.info)
+        assert a.reason == b.reason
+        assert np.array_equal(seq.n_points, other.n_points)

@@ -138,6 +138,7 @@ def register_depth(
     K_c: NDArray[np.floating],
     size_c: tuple[int, int],
     params: RegistrationParams | None = None,
+    roi: tuple[int, int, int, int] | None = None,
 ) -> NDArray[np.float32]:
     """Warp depth from the depth camera into the RGB camera with a z-buffer.
 
@@ -156,6 +157,11 @@ def register_depth(
     params : RegistrationParams, optional
         Splat mode, footprint margin and bleed filter (defaults: ``params.yaml``
         defaults of ``calib.registration``).
+    roi : (u0, v0, u1, v1), optional
+        Only the RGB pixels ``u0 <= u < u1, v0 <= v < v1`` are wanted (e.g. around the
+        tracks): they get exactly the values of the full warp, every other pixel is 0.
+        Only the samples whose footprint reaches the region (grown by the bleed filter's
+        reach) are splatted, which is most of the cost.
 
     Returns
     -------
@@ -208,6 +214,19 @@ def register_depth(
             zc = zc + du0
     else:
         gu = gv = None
+    if roi is not None:
+        ru0, rv0 = max(0, int(roi[0])), max(0, int(roi[1]))
+        ru1, rv1 = min(W, int(roi[2])), min(H, int(roi[3]))
+        if ru1 <= ru0 or rv1 <= rv0:
+            return np.zeros((H, W), np.float32)
+        # the bleed filter reads k x k (opening: twice) around each wanted pixel
+        g = 0 if p.bleed_filter == "off" else (p.bleed_kernel // 2) * (2 if p.bleed_filter == "opening" else 1)
+        eu0, ev0, eu1, ev1 = max(0, ru0 - g), max(0, rv0 - g), min(W, ru1 + g), min(H, rv1 + g)
+        # samples covering columns [u0, u0 + nu) and rows [v0, v0 + nv) of that region (nu = 0: invalid)
+        sel = np.flatnonzero((nu > 0) & (u0 < eu1) & (u0 + nu > eu0) & (v0 < ev1) & (v0 + nv > ev0))
+        zc, u0, v0, nu, nv = zc.take(sel), u0.take(sel), v0.take(sel), nu.take(sel), nv.take(sel)
+        if gu is not None:
+            gu, gv = gu.take(sel), gv.take(sel)
     lin0 = v0 * W
     lin0 += u0
     dump = H * W
@@ -238,4 +257,8 @@ def register_depth(
             ref += np.float32(p.bleed_gap_abs_m)
         img[img > ref] = np.inf
     img[img == np.inf] = 0.0
+    if roi is not None:
+        out = np.zeros((H, W), np.float32)
+        out[rv0:rv1, ru0:ru1] = img[rv0:rv1, ru0:ru1]
+        return out
     return img

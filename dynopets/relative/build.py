@@ -311,7 +311,8 @@ def build_edges(
     progress : bool
     depth_fn : callable, optional
         ``depth_fn(row) -> depth in the RGB camera (m)``; default: the session's depth registered with
-        :func:`dynopets.calib.depth_registration.register_depth`.
+        :func:`dynopets.calib.depth_registration.register_depth` in the region the row's tracks can read
+        (:func:`track_depth_reach`; the same values there as the full warp).
     require_accepted : bool
 
     Returns
@@ -342,6 +343,15 @@ def build_edges(
     return build_edges_from_obs(obs_fn, session.frame_ids, session.timestamps, params, seed, progress, require_accepted)
 
 
+def track_depth_reach(params: RelativeParams) -> int:
+    """Pixels around a track position that :func:`observe` may read in the registered depth.
+
+    The plane fit, valid count and discontinuity windows around the rounded position (half
+    ``max(depth_window_px, disc_window_px) // 2``), plus one for the rounding and the bilinear sampler.
+    """
+    return max(params.depth_window_px, params.disc_window_px) // 2 + 2
+
+
 def session_obs_fn(
     session: Session,
     tracks: Tracks,
@@ -354,9 +364,16 @@ def session_obs_fn(
     K = session.K_rgb
     if depth_fn is None:
         Kd, T_d2c = session.K_depth, session.T_d2c
+        reach = track_depth_reach(params)
 
         def depth_fn(row: int) -> NDArray:
-            return register_depth(session.depth(row), Kd, T_d2c, K, (H, W))
+            # only the depth around this row's tracks is ever sampled: warp that region (exactly), 0 elsewhere
+            xy = tracks.xy[row, tracks.visible[row]]
+            xy = xy[np.isfinite(xy).all(axis=1)]
+            if len(xy) == 0:
+                return np.zeros((H, W), np.float32)
+            lo, hi = np.floor(xy.min(axis=0)).astype(int) - reach, np.ceil(xy.max(axis=0)).astype(int) + reach + 1
+            return register_depth(session.depth(row), Kd, T_d2c, K, (H, W), roi=(lo[0], lo[1], hi[0], hi[1]))
 
     band = params.depth_band_m if extent is None else params.depth_band_factor * extent
     st = params.noise.structure_tensor
