@@ -1,6 +1,59 @@
-"""``python -m dynopets`` runs the CLI."""
+"""``python -m dynopets`` (and the ``dynopets`` console script) runs the CLI.
 
-from dynopets.cli import main
+For ``annotate``, the local Prefect API server is launched here, before the CLI's
+own imports (typer, rich, every command module and the parameter schema: about
+0.6 s), so that it boots on the other core meanwhile (:mod:`tasks._server`). Only
+``flow.cache_dir`` is read from the params file at this point, without
+validation; the command validates the file as always (and a server started for a
+file it then rejects is stopped at exit).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+
+def _params_arg(argv: list[str]) -> str | None:
+    for k, a in enumerate(argv):
+        if a == "--params" and k + 1 < len(argv):
+            return argv[k + 1]
+        if a.startswith("--params="):
+            return a.split("=", 1)[1]
+    return None
+
+
+def start_server_early(argv: list[str]) -> bool:
+    """``annotate`` without ``--help``: set ``DYNOPETS_CACHE_DIR`` from the params file and start the server.
+
+    Returns True if it was started; any problem (no such file, bad YAML) leaves it to the command.
+    """
+    if len(argv) < 2 or argv[1] != "annotate" or "--help" in argv or "-h" in argv:
+        return False
+    try:
+        import yaml
+
+        p = _params_arg(argv)
+        path = Path(p) if p is not None else Path(__file__).resolve().parents[1] / "params.yaml"
+        cache_dir = (yaml.safe_load(path.read_text()) or {}).get("flow", {}).get("cache_dir")
+        if cache_dir is None:
+            return False
+        os.environ.setdefault("DYNOPETS_CACHE_DIR", str(Path(cache_dir).resolve()))
+        from tasks import _server
+
+        return _server.start_early()
+    except Exception:  # noqa: BLE001  (the command reports the real error)
+        return False
+
+
+def main() -> None:
+    """Console-script entry point."""
+    start_server_early(sys.argv)
+    from dynopets.cli import main as cli_main
+
+    cli_main()
+
 
 if __name__ == "__main__":  # spawned worker processes import this module as __mp_main__
     main()
