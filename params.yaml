@@ -380,6 +380,7 @@ relative:
   skips: [2, 5, 10, 20]      # skip edges (i, i+k) besides the consecutive ones; 10 and 20 span the estimator's wander (docs/fusion.md)
   workers: 2                 # worker processes for the edges (row ranges; the result is identical)
   min_rows_per_worker: 100   # shorter sessions run in-process (process start-up ~2 s)
+  chunks_per_worker: 3       # row ranges per worker, taken in turn: evens out the load (the result is identical)
   ransac_iters: 200
   ransac_inlier_m: 0.005
   ransac_min_side_m: 0.01

@@ -49,3 +49,13 @@ def test_parallel_edges_identical_to_sequential(tmp_path: Path):
         assert np.array_equal(a.Z, b.Z) and np.array_equal(a.info, b.info)
         assert a.reason == b.reason
         assert np.array_equal(seq.n_points, other.n_points)
+    # more chunks than workers (4 chunks of 10 rows for 2 processes with skips up to 5)
+    from dynopets.relative import parallel
+
+    short = P.relative.model_copy(update={"skips": [2, 5]})
+    assert len(parallel.chunk_bounds(40, max(2, min(2 * 3, 40 // (2 * 5))))) == 4
+    one = build_edges(s, tr, short.model_copy(update={"workers": 1}), seed=seed)
+    many = build_edges(s, tr, short.model_copy(update={"workers": 2, "min_rows_per_worker": 5, "chunks_per_worker": 3}), seed=seed)
+    a, b = one.edges, many.edges
+    assert len(a.i) > 0 and np.array_equal(a.i, b.i) and np.array_equal(a.j, b.j)
+    assert np.array_equal(a.Z, b.Z) and np.array_equal(a.info, b.info) and a.reason == b.reason

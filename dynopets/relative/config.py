@@ -85,6 +85,7 @@ class RelativeParams(Section):
     skips: list[int] = Field(default_factory=lambda: [2, 5, 10, 20], description="skip edges (i, i+k) besides consecutive ones")
     workers: int = Field(2, ge=1, description="worker processes for the edges (row ranges; identical result)")
     min_rows_per_worker: int = Field(100, ge=1, description="sessions shorter than workers x this run in-process")
+    chunks_per_worker: int = Field(3, ge=1, description="row ranges per worker process, taken in turn (evens out the load)")
     ransac_iters: int = Field(200, ge=1, description="3-point RANSAC hypotheses per edge")
     ransac_inlier_m: float = Field(0.005, gt=0, description="RANSAC inlier threshold on |R p + t - q| (m)")
     ransac_min_side_m: float = Field(0.01, gt=0, description="a 3-point sample needs all sides and its height above this (m)")

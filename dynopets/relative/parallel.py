@@ -1,9 +1,11 @@
 """Relative edges in parallel worker processes, split by contiguous row ranges.
 
-Each worker solves the edges ending in its range ``[lo, hi)``, observing the ``max skip`` rows
-before ``lo`` again for its sliding window. Every edge's RANSAC seed depends only on
-``(seed, i, j)``, and the chunks are concatenated in row order, so the result is identical to
-the sequential loop of :func:`dynopets.relative.build.edge_loop` (tested).
+Each chunk solves the edges ending in its range ``[lo, hi)``, observing the ``max skip`` rows
+before ``lo`` again for its sliding window. There are ``chunks_per_worker`` chunks per worker
+process (at least ``2 x max skip`` rows each), taken in turn, which evens out the load. Every
+edge's RANSAC seed depends only on ``(seed, i, j)``, and the chunks are concatenated in row
+order, so the result is identical to the sequential loop of
+:func:`dynopets.relative.build.edge_loop` (tested).
 """
 
 from __future__ import annotations
@@ -57,9 +59,13 @@ def parallel_edge_loop(
     from dynopets.session.loader import Session
 
     n = Session(root).n_frames
-    bounds = chunk_bounds(n, workers)
+    # more chunks than workers, taken in turn by the pool: the cost per row varies along a session (tracks,
+    # rejections), and two halves took 5.8 and 8.7 s on the 498-frame benchmark; each extra chunk observes
+    # the max-skip rows before it once more
+    reach = max([int(k) for k in params.skips] + [1])
+    bounds = chunk_bounds(n, max(workers, min(workers * params.chunks_per_worker, n // (2 * reach))))
     # spawn: the caller may run in a thread pool (Prefect); forking a threaded process is unsafe
-    with ProcessPoolExecutor(max_workers=len(bounds), mp_context=mp.get_context("spawn")) as ex:
+    with ProcessPoolExecutor(max_workers=min(workers, len(bounds)), mp_context=mp.get_context("spawn")) as ex:
         futs = [ex.submit(_chunk, str(root), None if frames is None else str(frames), tracks, params, base, extent, lo, hi) for lo, hi in bounds]
         parts = [f.result() for f in futs]
     results = [r for p in parts for r in p[0]]
