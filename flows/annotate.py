@@ -157,7 +157,7 @@ def _warm_up(session: Path) -> list:
 
     mods = ["dynopets.session.check", "dynopets.relative.build", "dynopets.relative.parallel", "dynopets.fusion.run",
             "dynopets.viz.annotate_log", "imageio.v2", "dynopets.absolute.smoother", "dynopets.absolute.outputs",
-            "dynopets.cad.canonicalize"]
+            "dynopets.cad.canonicalize", "matplotlib.pyplot"]
     return [lambda: digest_path(session)] + [lambda m=m: importlib.import_module(m) for m in mods]
 
 

@@ -68,7 +68,10 @@ def plot_innovations(res: SmoothResult, path: str | os.PathLike, depth_check=Non
     rej = (res.flags & Flag.REJECTED) > 0
     rem = (res.flags & Flag.REMAPPED) > 0
     rows = 4 if depth_check is None else 5
-    fig, ax = plt.subplots(rows, 1, figsize=(11, 2.5 * rows), sharex=True)
+    # fixed margins: tight_layout measured every text box (0.75 s of the 1.5 s plot on 500 frames)
+    fig, ax = plt.subplots(rows, 1, figsize=(11, 2.5 * rows), sharex=True,
+                           gridspec_kw={"left": 0.075, "right": 0.99, "bottom": 0.45 / (2.5 * rows), "top": 1 - 0.5 / (2.5 * rows),
+                                        "hspace": 0.12})
     for i, c in enumerate("xyz"):
         ax[0].plot(t, res.innovation[:, 3 + i] * 1e3, lw=0.8, label=f"t{c}")
         ax[1].plot(t, np.degrees(res.innovation[:, i]), lw=0.8, label=f"r{c}")
@@ -98,7 +101,6 @@ def plot_innovations(res: SmoothResult, path: str | os.PathLike, depth_check=Non
         a.grid(alpha=0.3)
     fig.suptitle(f"absolute smoother: {res.count(Flag.REJECTED)} rejected ({res.count(Flag.DEPTH_VETO)} by the depth check), "
                  f"{res.count(Flag.REMAPPED)} remapped, {res.count(Flag.NO_MEASUREMENT)} without measurement")
-    fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
