@@ -18,8 +18,10 @@ module removes them without changing what the flow does or records:
    Prefect version; a damaged or missing one only means Prefect migrates as
    before. Each cache folder still has its own database.
 2. **Start it first, wait for it last.** :func:`start_early` (the CLI calls it
-   before importing the pipeline) launches the same local server with Prefect's
-   documented command ``prefect server start`` on a free port of 127.0.0.1 and
+   before importing the pipeline) launches the local server exactly as Prefect's
+   ephemeral mode does (``python -m uvicorn --factory
+   prefect.server.api.server:create_app`` with ``PREFECT__SERVER_EPHEMERAL=1``:
+   only the services an ephemeral server runs) on a free port of 127.0.0.1, and
    exports its URL as ``PREFECT_API_URL``, the documented way to point Prefect
    at an API. The server boots on the other core while this process imports the
    pipeline; :func:`wait` blocks until it answers ``/api/health``, and the flow
@@ -124,7 +126,8 @@ def server_env(db: Path, base: dict[str, str] | None = None) -> dict[str, str]:
 
     UI, analytics and the services below are always off; the migration settings keep a value the user set.
     """
-    env = dict(os.environ if base is None else base, PREFECT_SERVER_UI_ENABLED="false", PREFECT_SERVER_ANALYTICS_ENABLED="false")
+    env = dict(os.environ if base is None else base, PREFECT_SERVER_UI_ENABLED="false", PREFECT_SERVER_ANALYTICS_ENABLED="false",
+               PREFECT_UI_ENABLED="0", PREFECT__SERVER_EPHEMERAL="1", PREFECT__SERVER_FINAL="1")  # as Prefect's ephemeral server
     # the services Prefect's ephemeral server does not run either (nothing here is scheduled, deployed,
     # paused or run by workers); it keeps the event, task-run-recorder, trigger and log services
     env.update({f"PREFECT_SERVER_SERVICES_{name}_ENABLED": "false" for name in _SERVICES_OFF})
@@ -185,13 +188,26 @@ def _die_with_parent() -> None:  # pragma: no cover  (runs in the child between 
         pass
 
 
+def _COMMAND(port: int) -> list[str]:
+    """The command Prefect's own ephemeral server runs (``SubprocessASGIServer``): uvicorn on ``create_app``.
+
+    ``prefect server start`` serves the same app but first imports Prefect's whole CLI (0.3-0.5 s).
+    """
+    import importlib.util
+
+    spec = importlib.util.find_spec("prefect")
+    app_dir = str(Path(spec.origin).parent.parent) if spec is not None and spec.origin else "."
+    return [sys.executable, "-m", "uvicorn", "--app-dir", app_dir, "--factory", "prefect.server.api.server:create_app",
+            "--host", "127.0.0.1", "--port", str(port), "--log-level", "error", "--lifespan", "on"]
+
+
 def _launch() -> None:
     port = _free_port()
     url = f"http://127.0.0.1:{port}/api"
     env = server_env(_server["db"])
     log = Path(os.environ["PREFECT_HOME"]) / "server.log"
     with open(log, "ab") as fh:
-        proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1", "--port", str(port)],
+        proc = subprocess.Popen(_COMMAND(port),
                                 env=env, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
                                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
     _server.update(proc=proc, url=url, log=log, started=time.monotonic())
