@@ -53,10 +53,57 @@ def _project(cam: Camera, X: Array) -> Array:
     return uv.reshape(-1, 2)
 
 
+def _depth_window(m: NDArray[np.uint8], b: int, shape_d: tuple[int, int], cam_d: Camera, T_d2c: Array, cam_c: Camera,
+                  depth_min: float, depth_max: float) -> tuple[int, int, int, int] | None:
+    """Depth-image rows ``[r0, r1)`` and columns ``[c0, c1)`` holding every pixel that can land in a z-buffer block of the mask.
+
+    A point is kept only on a mask pixel, and compared only with the points of its ``b x b`` block,
+    so points projecting outside the blocks that hold mask pixels change nothing. With both cameras
+    pinhole (no distortion), the points projecting into an RGB rectangle at RGB depths in
+    ``[zc_lo, zc_hi]`` form a convex frustum slab; its image in the depth camera lies in the box of its
+    8 projected vertices. ``zc`` of a valid pixel is ``z_d (r_3 . ray) + t_z``, whose factor is extreme at
+    the image corners. None (use the whole image) with distortion, an empty mask, or a slab that reaches
+    behind a camera.
+    """
+    if np.any(cam_d.dist) or np.any(cam_c.dist):
+        return None
+    rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+    if len(rows) == 0:
+        return None
+    # block-aligned pixel range, then the continuous projections that round into it (+ 0.5 px of margin)
+    u0, u1 = (cols[0] // b) * b - 1.0, (cols[-1] // b) * b + b - 1 + 1.0
+    v0, v1 = (rows[0] // b) * b - 1.0, (rows[-1] // b) * b + b - 1 + 1.0
+    R, t = np.asarray(T_d2c, dtype=np.float64)[:3, :3], np.asarray(T_d2c, dtype=np.float64)[:3, 3]
+    Kd, Kc = cam_d.K, cam_c.K
+    hd, wd = shape_d
+    cu = (np.array([0.0, wd - 1.0]) - Kd[0, 2]) / Kd[0, 0]
+    cv = (np.array([0.0, hd - 1.0]) - Kd[1, 2]) / Kd[1, 1]
+    f = np.array([R[2, 0] * x + R[2, 1] * y + R[2, 2] for x in cu for y in cv])
+    if f.min() <= 0:
+        return None
+    zlo, zhi = max(depth_min * f.min() + t[2], 1e-3), depth_max * f.max() + t[2]
+    if zhi <= zlo:
+        return None
+    corners = []
+    for z in (zlo, zhi):
+        for u in (u0, u1):
+            for v in (v0, v1):
+                Xc = z * np.array([(u - Kc[0, 2]) / Kc[0, 0], (v - Kc[1, 2]) / Kc[1, 1], 1.0])
+                corners.append(R.T @ (Xc - t))
+    X = np.array(corners)
+    if X[:, 2].min() <= 1e-6:
+        return None
+    ud = Kd[0, 0] * X[:, 0] / X[:, 2] + Kd[0, 2]
+    vd = Kd[1, 1] * X[:, 1] / X[:, 2] + Kd[1, 2]
+    c0, c1 = int(np.floor(ud.min())) - 1, int(np.ceil(ud.max())) + 2
+    r0, r1 = int(np.floor(vd.min())) - 1, int(np.ceil(vd.max())) + 2
+    return max(0, r0), min(hd, r1), max(0, c0), min(wd, c1)
+
+
 def masked_cloud(
     depth_d: NDArray[np.float32], cam_d: Camera, T_d2c: Array, cam_c: Camera, mask_c: NDArray[np.bool_],
     rgb: NDArray[np.uint8] | None, depth_min: float, depth_max: float, erode_px: int, zbuf_block_px: int = 2,
-    zbuf_tol_m: float = 0.02,
+    zbuf_tol_m: float = 0.02, crop: bool = True,
 ) -> tuple[Array, Array | None]:
     """Object points in the RGB camera frame from masked depth.
 
@@ -76,6 +123,9 @@ def masked_cloud(
         Mask erosion (pixels) before use.
     zbuf_block_px, zbuf_tol_m : int, float
         Pixel block size and depth tolerance of the occlusion test.
+    crop : bool
+        Back-project only the depth window that can reach the mask (:func:`_depth_window`; the same
+        points in the same order). False: the whole image (the reference it is tested against).
 
     Returns
     -------
@@ -87,7 +137,18 @@ def masked_cloud(
     m = mask_c.astype(np.uint8)
     if erode_px > 0:
         m = cv2.erode(m, np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8))
-    vv, uu = np.nonzero((depth_d > depth_min) & (depth_d < depth_max))
+    valid = (depth_d > depth_min) & (depth_d < depth_max)
+    b = max(1, zbuf_block_px)
+    win = _depth_window(m, b, depth_d.shape, cam_d, T_d2c, cam_c, depth_min, depth_max) if crop else None
+    if win is None:
+        vv, uu = np.nonzero(valid)
+    else:  # only pixels that can land in a z-buffer block holding mask pixels; row-major, as over the whole image
+        r0, r1, c0, c1 = win
+        vv, uu = np.nonzero(valid[r0:r1, c0:c1])
+        vv += r0
+        uu += c0
+        if len(uu) == 0 and valid.any():  # what the whole image gives: no point on the mask
+            return np.zeros((0, 3)), None if rgb is None else np.zeros((0, 3))
     if len(uu) == 0:
         return np.zeros((0, 3)), None
     z = depth_d[vv, uu].astype(np.float64)
@@ -100,7 +161,6 @@ def masked_cloud(
     inside = (uv[:, 0] >= 0) & (uv[:, 0] < cam_c.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam_c.height)
     Xc, uv = Xc[inside], uv[inside]
     # z-buffer on pixel blocks: drop points far behind the nearest one of their block
-    b = max(1, zbuf_block_px)
     bw = cam_c.width // b + 1
     key = (uv[:, 1] // b) * bw + uv[:, 0] // b
     zmin = np.full((cam_c.height // b + 1) * bw, np.inf)
