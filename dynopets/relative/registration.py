@@ -184,11 +184,16 @@ def refine(
     -------
     result : Refined
     """
+    last: list = []  # (M, values) of the latest evaluation: a new round and the final pass start where one ended
+
     def residuals(M: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-        """Pair information, residuals and squared Mahalanobis distances at ``M``."""
+        """Pair information, residuals and squared Mahalanobis distances at ``M`` (read-only arrays)."""
+        if last and np.array_equal(last[0], M):
+            return last[1]
         Lam = point_information(M[:3, :3], Sp, Sq)
         r = p @ M[:3, :3].T + M[:3, 3] - q
-        return Lam, r, mahalanobis2(r, Lam)
+        last[:] = [M.copy(), (Lam, r, mahalanobis2(r, Lam))]
+        return last[1]
 
     def huber(w: NDArray, d2: NDArray, s2: float) -> NDArray:
         d = np.sqrt(d2 / s2)
