@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dynopets.absolute.model import voxel_thin
+from dynopets.geometry.frustum import slab_box_in_depth
 
 Array = NDArray[np.float64]
 
@@ -59,11 +60,10 @@ def _depth_window(m: NDArray[np.uint8], b: int, shape_d: tuple[int, int], cam_d:
 
     A point is kept only on a mask pixel, and compared only with the points of its ``b x b`` block,
     so points projecting outside the blocks that hold mask pixels change nothing. With both cameras
-    pinhole (no distortion), the points projecting into an RGB rectangle at RGB depths in
-    ``[zc_lo, zc_hi]`` form a convex frustum slab; its image in the depth camera lies in the box of its
-    8 projected vertices. ``zc`` of a valid pixel is ``z_d (r_3 . ray) + t_z``, whose factor is extreme at
-    the image corners. None (use the whole image) with distortion, an empty mask, or a slab that reaches
-    behind a camera.
+    pinhole (no distortion) the window is :func:`dynopets.geometry.frustum.slab_box_in_depth` of the
+    block-aligned mask box at the valid pixels' RGB depths; ``zc`` of a valid pixel is
+    ``z_d (r_3 . ray) + t_z``, whose factor is extreme at the image corners. None (use the whole
+    image) with distortion, an empty mask, or a slab that reaches behind a camera.
     """
     if np.any(cam_d.dist) or np.any(cam_c.dist):
         return None
@@ -74,7 +74,7 @@ def _depth_window(m: NDArray[np.uint8], b: int, shape_d: tuple[int, int], cam_d:
     u0, u1 = (cols[0] // b) * b - 1.0, (cols[-1] // b) * b + b - 1 + 1.0
     v0, v1 = (rows[0] // b) * b - 1.0, (rows[-1] // b) * b + b - 1 + 1.0
     R, t = np.asarray(T_d2c, dtype=np.float64)[:3, :3], np.asarray(T_d2c, dtype=np.float64)[:3, 3]
-    Kd, Kc = cam_d.K, cam_c.K
+    Kd = cam_d.K
     hd, wd = shape_d
     cu = (np.array([0.0, wd - 1.0]) - Kd[0, 2]) / Kd[0, 0]
     cv = (np.array([0.0, hd - 1.0]) - Kd[1, 2]) / Kd[1, 1]
@@ -84,20 +84,7 @@ def _depth_window(m: NDArray[np.uint8], b: int, shape_d: tuple[int, int], cam_d:
     zlo, zhi = max(depth_min * f.min() + t[2], 1e-3), depth_max * f.max() + t[2]
     if zhi <= zlo:
         return None
-    corners = []
-    for z in (zlo, zhi):
-        for u in (u0, u1):
-            for v in (v0, v1):
-                Xc = z * np.array([(u - Kc[0, 2]) / Kc[0, 0], (v - Kc[1, 2]) / Kc[1, 1], 1.0])
-                corners.append(R.T @ (Xc - t))
-    X = np.array(corners)
-    if X[:, 2].min() <= 1e-6:
-        return None
-    ud = Kd[0, 0] * X[:, 0] / X[:, 2] + Kd[0, 2]
-    vd = Kd[1, 1] * X[:, 1] / X[:, 2] + Kd[1, 2]
-    c0, c1 = int(np.floor(ud.min())) - 1, int(np.ceil(ud.max())) + 2
-    r0, r1 = int(np.floor(vd.min())) - 1, int(np.ceil(vd.max())) + 2
-    return max(0, r0), min(hd, r1), max(0, c0), min(wd, c1)
+    return slab_box_in_depth(cam_c.K, Kd, T_d2c, (u0, u1), (v0, v1), (zlo, zhi), shape_d)
 
 
 def masked_cloud(

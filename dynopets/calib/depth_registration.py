@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dynopets.calib.config import RegistrationParams
+from dynopets.geometry.frustum import slab_box_in_depth
 
 _DEFAULT = RegistrationParams()
 
@@ -131,55 +132,46 @@ _KU = np.array([[-0.5, 0.0, 0.5]], np.float32)
 _KV = np.ascontiguousarray(_KU.T)
 
 
-def _roi_region(roi: tuple[int, int, int, int], p: RegistrationParams, size_c: tuple[int, int]) -> tuple[int, int, int, int] | None:
-    """RGB columns ``[eu0, eu1)`` and rows ``[ev0, ev1)`` whose splat values the ROI needs (the ROI grown by the bleed filter)."""
+def _roi_region(roi: tuple[int, int, int, int], p: RegistrationParams, size_c: tuple[int, int]) -> tuple[tuple, tuple] | None:
+    """The ROI clipped to the image, ``(u0, v0, u1, v1)``, and the region whose splat values it needs,
+    ``(eu0, eu1, ev0, ev1)`` (the ROI grown by the bleed filter's reach); None when the ROI is empty."""
     H, W = size_c
     ru0, rv0 = max(0, int(roi[0])), max(0, int(roi[1]))
     ru1, rv1 = min(W, int(roi[2])), min(H, int(roi[3]))
     if ru1 <= ru0 or rv1 <= rv0:
         return None
     g = 0 if p.bleed_filter == "off" else (p.bleed_kernel // 2) * (2 if p.bleed_filter == "opening" else 1)
-    return max(0, ru0 - g), min(W, ru1 + g), max(0, rv0 - g), min(H, rv1 + g)
+    return (ru0, rv0, ru1, rv1), (max(0, ru0 - g), min(W, ru1 + g), max(0, rv0 - g), min(H, rv1 + g))
 
 
-def _roi_window(roi, p: RegistrationParams, z: NDArray, az: NDArray, K_d: NDArray, K_c: NDArray, T: NDArray,
-                shape_d: tuple[int, int], size_c: tuple[int, int], half_u: float, half_v: float) -> tuple[int, int, int, int] | None:
-    """Depth rows ``[r0, r1)`` and columns ``[c0, c1)`` holding every sample whose footprint can reach the ROI's region.
+def _roi_window(region: tuple[int, int, int, int], p: RegistrationParams, z: NDArray, az: NDArray, K_d: NDArray,
+                K_c: NDArray, T: NDArray, shape_d: tuple[int, int], half_u: float, half_v: float) -> tuple[int, int, int, int] | None:
+    """Depth rows ``[r0, r1)`` and columns ``[c0, c1)`` holding every sample whose footprint can reach ``region``.
 
     The samples' RGB depths lie in ``[z_min a_z,min + t_z, z_max a_z,max + t_z]`` (this frame's valid depth
-    range; ``a_z`` the rays' z in the RGB frame). Points projecting, at such depths, into the region grown
-    by the footprint (plus 2 px) form a convex frustum slab; its image in the depth camera lies in the box of
-    its 8 projected vertices. None: no sample at all (or an empty ROI); the whole image when the slab
-    reaches behind a camera.
+    range; ``a_z`` the rays' z in the RGB frame); the window is
+    :func:`dynopets.geometry.frustum.slab_box_in_depth` of the region grown by the footprint (plus 2 px) at
+    those depths. None: no sample at all; the whole image when the slab reaches behind a camera.
     """
     hd, wd = shape_d
-    reg = _roi_region(roi, p, size_c)
     pos = z[z > 0]
-    if reg is None or len(pos) == 0:
+    if len(pos) == 0:
         return None
-    eu0, eu1, ev0, ev1 = reg
-    t = T[:3, 3]
+    eu0, eu1, ev0, ev1 = region
+    tz = float(T[2, 3])
     azmin, azmax = float(az.min()), float(az.max())
     if azmin <= 0:
         return 0, hd, 0, wd
-    zlo = max(float(pos.min()) * azmin + t[2], p.min_depth_m)
-    zhi = float(pos.max()) * azmax + t[2]
+    zlo = max(float(pos.min()) * azmin + tz, p.min_depth_m)
+    zhi = float(pos.max()) * azmax + tz
     if zhi <= zlo:
         return None
-    us = (eu0 - half_u - 2.0, eu1 + half_u + 1.0)
-    vs = (ev0 - half_v - 2.0, ev1 + half_v + 1.0)
-    Kci = np.linalg.inv(K_c)
-    X = np.array([zz * (Kci @ [u, v, 1.0]) for zz in (zlo, zhi) for u in us for v in vs]) - t
-    Xd = X @ T[:3, :3]  # R^T (X_c - t), row-wise
-    if Xd[:, 2].min() <= 1e-9:
+    box = slab_box_in_depth(K_c, K_d, T, (eu0 - half_u - 2.0, eu1 + half_u + 1.0), (ev0 - half_v - 2.0, ev1 + half_v + 1.0),
+                            (zlo, zhi), shape_d)
+    if box is None:
         return 0, hd, 0, wd
-    ud = K_d[0, 0] * Xd[:, 0] / Xd[:, 2] + K_d[0, 2]
-    vd = K_d[1, 1] * Xd[:, 1] / Xd[:, 2] + K_d[1, 2]
-    c0, c1 = max(0, int(np.floor(ud.min())) - 1), min(wd, int(np.ceil(ud.max())) + 2)
-    r0, r1 = max(0, int(np.floor(vd.min())) - 1), min(hd, int(np.ceil(vd.max())) + 2)
-    if c1 <= c0 or r1 <= r0:
-        return None
-    return r0, r1, c0, c1
+    r0, r1, c0, c1 = box
+    return None if c1 <= c0 or r1 <= r0 else box
 
 
 def register_depth(
@@ -238,8 +230,13 @@ def register_depth(
     hu, hv = np.float32(half_u), np.float32(half_v)
     z = np.ascontiguousarray(depth_d, dtype=np.float32).ravel()
     slopes = p.slope_correction and H * W <= p.slope_max_pixels
+    if roi is not None:
+        clipped = _roi_region(roi, p, (H, W))
+        if clipped is None:
+            return np.zeros((H, W), np.float32)
+        (ru0, rv0, ru1, rv1), (eu0, eu1, ev0, ev1) = clipped
     if roi is not None and not slopes:  # (the slopes read depth-image neighbours: whole image)
-        win = _roi_window(roi, p, z, az, K_d, K_c, T, (hd, wd), (H, W), half_u, half_v)
+        win = _roi_window((eu0, eu1, ev0, ev1), p, z, az, K_d, K_c, T, (hd, wd), half_u, half_v)
         if win is None:
             return np.zeros((H, W), np.float32)
         if win != (0, hd, 0, wd):  # only the depth pixels that can reach the region; elementwise below
@@ -274,13 +271,6 @@ def register_depth(
     else:
         gu = gv = None
     if roi is not None:
-        reg = _roi_region(roi, p, (H, W))
-        if reg is None:
-            return np.zeros((H, W), np.float32)
-        # the bleed filter reads k x k (opening: twice) around each wanted pixel: region [eu0, eu1) x [ev0, ev1)
-        eu0, eu1, ev0, ev1 = reg
-        ru0, rv0 = max(0, int(roi[0])), max(0, int(roi[1]))
-        ru1, rv1 = min(W, int(roi[2])), min(H, int(roi[3]))
         # samples covering columns [u0, u0 + nu) and rows [v0, v0 + nv) of that region (nu = 0: invalid)
         sel = np.flatnonzero((nu > 0) & (u0 < eu1) & (u0 + nu > eu0) & (v0 < ev1) & (v0 + nv > ev0))
         zc, u0, v0, nu, nv = zc.take(sel), u0.take(sel), v0.take(sel), nu.take(sel), nv.take(sel)

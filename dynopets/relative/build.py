@@ -164,6 +164,11 @@ def apply_correlation(results: list[EdgeResult], params: RelativeParams) -> NDAr
     return theta
 
 
+def edge_steps(params: RelativeParams) -> list[int]:
+    """Row offsets of the edges ending at each row: 1 (consecutive) and the skips, ascending."""
+    return sorted({1, *[int(k) for k in params.skips if int(k) >= 1]})
+
+
 def edge_loop(
     obs_fn: Callable[[int], FrameObs],
     frame_ids: NDArray[np.int64],
@@ -185,7 +190,7 @@ def edge_loop(
     """
     T = len(frame_ids)
     hi = T if hi is None else hi
-    steps = sorted({1, *[int(k) for k in params.skips if int(k) >= 1]})
+    steps = edge_steps(params)
     window: deque[FrameObs] = deque(maxlen=steps[-1] + 1)
     for r in range(max(0, lo - steps[-1]), lo):
         window.append(obs_fn(r))

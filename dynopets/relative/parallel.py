@@ -56,13 +56,14 @@ def parallel_edge_loop(
     results, rows, n_points
         As :func:`~dynopets.relative.build.edge_loop` for ``lo = 0, hi = T``.
     """
+    from dynopets.relative.build import edge_steps
     from dynopets.session.loader import Session
 
     n = Session(root).n_frames
     # more chunks than workers, taken in turn by the pool: the cost per row varies along a session (tracks,
     # rejections), and two halves took 5.8 and 8.7 s on the 498-frame benchmark; each extra chunk observes
     # the max-skip rows before it once more
-    reach = max([int(k) for k in params.skips] + [1])
+    reach = edge_steps(params)[-1]
     bounds = chunk_bounds(n, max(workers, min(workers * params.chunks_per_worker, n // (2 * reach))))
     # spawn: the caller may run in a thread pool (Prefect); forking a threaded process is unsafe
     with ProcessPoolExecutor(max_workers=min(workers, len(bounds)), mp_context=mp.get_context("spawn")) as ex:
