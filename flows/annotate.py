@@ -11,8 +11,11 @@ session's ``masks/flags.json`` written by ``dynopets import-masks``.
 
 from __future__ import annotations
 
+import logging
+import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from prefect import flow
 from prefect.futures import as_completed
@@ -28,6 +31,8 @@ from tasks.fusion import fuse_stage
 from tasks.relative import edges_stage, tracks_stage
 from tasks.report import diagnostics_stage, export_artifacts
 from tasks.session import check_stage
+
+log = logging.getLogger(__name__)
 
 
 def _run_name() -> str:
@@ -75,7 +80,8 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     meta = load_meta(session)
     if meta.object is None:
         raise ValueError(f"{session}/session.yaml: no object block; annotate needs the object and its scan")
-    store = Path(P.flow.cache_dir).resolve() / "store"
+    first = first_stages(session, P, meta)
+    store = first["check"]["store"]
     dest = Path(out) if out is not None else Path(P.flow.artifacts_dir) / meta.name
     t_start = time.perf_counter()
     since_process_start = _since_process_start()
@@ -93,11 +99,10 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     obj = meta.object
     abs_src = _source(P.flow.absolute_source, meta.estimates.foundationpose, "foundationpose")
     trk_src = _source(P.flow.tracks_source, meta.estimates.cotracker, "cotracker")
-    check_f = check_stage.submit(store=store, session=session, params=P.check)
+    check_f = check_stage.submit(**first["check"])
     # the CAD stage reads only the scan, so it overlaps the check (which decodes every frame);
     # everything that reads the session's frames waits for the check to pass
-    cad_f = cad_stage.submit(store=store, scan=session / obj.scan, category=obj.category.value, name=obj.name,
-                             obj_id=obj.id, units=obj.scan_units.value, params=P.cad)
+    cad_f = cad_stage.submit(**first["cad"])
     frames = run("check", check_f)  # its folder holds the decoded frame cache (check.frame_cache)
     trk_f = tracks_stage.submit(store=store, session=session, source=trk_src, params=P.relative)
     raw_f = None  # an import does not need the CAD model; the built-in estimator does
@@ -144,33 +149,91 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     return export_artifacts(dest, session, stages, timing, params_digest(P_results))
 
 
-def _warm_up(session: Path) -> list:
-    """Work the run does anyway, to do while the local Prefect server boots (this thread idles then).
+def first_stages(session: Path, P: Any, meta: Any) -> dict[str, dict[str, Any]]:
+    """Task arguments of the stages that need nothing but the session: ``check`` and ``cad``.
 
-    Hashing the session for the stage keys (memoised for every stage) and importing the stages'
-    heavier libraries, in the order the critical path needs them. Without it the first stage
-    hashes the session while CAD competes for the GIL, and later stages import on the critical path.
+    Parameters
+    ----------
+    session : Path
+        Resolved session folder.
+    P : Params
+    meta : SessionMeta
+        With an object block.
+
+    Returns
+    -------
+    kwargs : dict
+        Stage name -> keyword arguments of its task (``store`` included).
+    """
+    store = Path(P.flow.cache_dir).resolve() / "store"
+    obj = meta.object
+    return {"check": dict(store=store, session=session, params=P.check),
+            "cad": dict(store=store, scan=session / obj.scan, category=obj.category.value, name=obj.name, obj_id=obj.id,
+                        units=obj.scan_units.value, params=P.cad)}
+
+
+def _prebuild(session: Path, P: Any) -> threading.Thread | None:
+    """Build the check stage's folder on a daemon thread while the local server boots.
+
+    The check decodes every frame (its folder keeps them: the frame cache), about 3 s on a 500-frame
+    640x480 session, the longest stage before the graph fans out, and the server's boot leaves a
+    core idle for about that long. The folder lands in the same content-addressed store under the
+    key the flow computes, so the flow's task finds it complete (or waits for it:
+    :func:`tasks.cache.stage_task` builds a folder once per process) and shows as cached; its
+    compute time is still the one recorded in the folder. Pre-building the CAD stage as well was
+    no faster (it slowed the server's boot as much as it saved). Any error is left to the flow's
+    own task, which runs the check again and reports it.
+
+    Returns
+    -------
+    thread : Thread or None
+        None when the session cannot even be read (the flow reports why).
+    """
+    try:
+        meta = load_meta(session)
+        if meta.object is None:
+            return None
+        first = first_stages(session, P, meta)
+    except Exception:  # noqa: BLE001  (the flow reports a bad session)
+        return None
+
+    def build(task: Any, kwargs: dict[str, Any]) -> None:
+        try:
+            task.fn(**kwargs)
+        except Exception as e:  # noqa: BLE001  (the flow's task runs the stage again and fails with it)
+            log.debug("pre-building %s failed (%s); the flow runs it", task.name, e)
+
+    th = threading.Thread(target=build, args=(check_stage, first["check"]), name="prebuild-check", daemon=True)
+    th.start()
+    return th
+
+
+def _warm_up() -> list:
+    """Imports the run needs anyway, to do while the local Prefect server boots (this thread idles then).
+
+    The stages' heavier libraries, in the order the critical path needs them, so that later stages
+    do not import on the critical path.
     """
     import importlib
 
-    from tasks.cache import digest_path
-
-    mods = ["dynopets.session.check", "dynopets.relative.build", "dynopets.relative.parallel", "dynopets.fusion.run",
+    mods = ["dynopets.relative.build", "dynopets.relative.parallel", "dynopets.fusion.run",
             "dynopets.viz.annotate_log", "imageio.v2", "dynopets.absolute.smoother", "dynopets.absolute.outputs",
             "dynopets.cad.canonicalize", "matplotlib.pyplot"]
-    return [lambda: digest_path(session)] + [lambda m=m: importlib.import_module(m) for m in mods]
+    return [lambda m=m: importlib.import_module(m) for m in mods]
 
 
 def run_annotate(session: Path, out: Path | None = None, params_file: Path | None = None, calibration: Path | None = None,
                  calibration_session: Path | None = None) -> Path:
     """:func:`annotate_session` on a task runner of ``flow.task_threads`` threads (the CLI's entry point).
 
-    Joins the local Prefect server start the CLI began early (:mod:`tasks._server`), if any.
+    Joins the local Prefect server start the CLI began early (:mod:`tasks._server`), if any, and
+    meanwhile pre-builds the first stages (:func:`_prebuild`) and imports the later ones' libraries.
     """
     from tasks import _server
 
     P = load_params(params_file)
-    _server.wait(while_waiting=_warm_up(Path(session).resolve()))
+    _prebuild(Path(session).resolve(), P)
+    _server.wait(while_waiting=_warm_up())
     fl = annotate_session.with_options(task_runner=ThreadPoolTaskRunner(max_workers=P.flow.task_threads))
     return fl(session=session, out=out, params_file=params_file, calibration=calibration, calibration_session=calibration_session)
 

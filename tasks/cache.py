@@ -21,6 +21,7 @@ import hashlib
 import inspect
 import json
 import os
+import threading
 import time
 import uuid
 from collections.abc import Callable
@@ -35,6 +36,13 @@ from dynopets.io.atomic import atomic_dir
 COMPLETE = ".complete"
 TIMING = ".timing.json"  # compute time of the run that built the folder (hidden: not part of digests)
 _DIGESTS: dict[tuple[str, int, int], str] = {}
+_BUILDING: dict[str, threading.Lock] = {}  # one lock per stage folder: a folder is built once per process
+_BUILDING_GUARD = threading.Lock()
+
+
+def _build_lock(dest: Path) -> threading.Lock:
+    with _BUILDING_GUARD:
+        return _BUILDING.setdefault(str(dest), threading.Lock())
 
 
 def _digest_stat(path: str, st: os.stat_result) -> str:
@@ -146,11 +154,16 @@ def stage_task(name: str, version: str = "1", **task_kwargs: Any) -> Callable[[C
             dest = store / name / key
             if (dest / COMPLETE).exists():
                 return dest
-            with atomic_dir(dest) as tmp:
-                t0 = time.perf_counter()
-                fn(tmp, **inputs)
-                (tmp / TIMING).write_text(json.dumps({"stage": name, "compute_s": time.perf_counter() - t0}) + "\n")
-                (tmp / COMPLETE).write_text(key)
+            # a second caller in this process (e.g. the flow's task while run_annotate pre-builds the
+            # same stage during the server's boot) waits for the first one and reuses its folder
+            with _build_lock(dest):
+                if (dest / COMPLETE).exists():
+                    return dest
+                with atomic_dir(dest) as tmp:
+                    t0 = time.perf_counter()
+                    fn(tmp, **inputs)
+                    (tmp / TIMING).write_text(json.dumps({"stage": name, "compute_s": time.perf_counter() - t0}) + "\n")
+                    (tmp / COMPLETE).write_text(key)
             return dest
 
         functools.update_wrapper(body, fn, assigned=("__module__", "__name__", "__qualname__", "__doc__"), updated=())

@@ -65,11 +65,18 @@ def _stage_dirs(cache: Path) -> dict[str, set[str]]:
 
 
 def test_flow_artifacts_and_cache(sim_session, tmp_path):
-    from flows.annotate import annotate_session
+    from flows.annotate import _prebuild, annotate_session
 
     cache = tmp_path / "cache"
     p1 = _params_file(tmp_path, cache)
+    # the CLI pre-builds the check while the server boots: the flow must take that very folder
+    _prebuild(sim_session.resolve(), load_params(p1)).join()
+    assert set(_stage_dirs(cache)) == {"check"}
+    (check_key,) = _stage_dirs(cache)["check"]
+    stamp = (cache / "store" / "check" / check_key / ".timing.json").read_text()
     dest = annotate_session(session=sim_session, params_file=p1)
+    assert _stage_dirs(cache)["check"] == {check_key}
+    assert (cache / "store" / "check" / check_key / ".timing.json").read_text() == stamp, "the flow rebuilt the check"
     names = {f.name for f in Path(dest).rglob("*")}
     for want in ("report.json", "edge_weights.csv", "raw_T_o2c.tum", "refined_T_o2c.tum", "rel_T_o2c.tum",
                  "fused_T_o2c.tum", "session.rrd", "overlay.mp4"):
@@ -100,6 +107,23 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
     # and the unchanged parameters again: nothing new at all
     annotate_session(session=sim_session, params_file=p1)
     assert _stage_dirs(cache) == after
+
+
+def test_prebuild_of_a_defective_session_leaves_it_to_the_flow(sim_session, tmp_path):
+    """A check that fails on the pre-build thread raises nothing there and leaves no folder."""
+    import shutil
+
+    from flows.annotate import _prebuild
+
+    bad = tmp_path / "bad"
+    shutil.copytree(sim_session, bad)
+    next((bad / "depth").glob("*.png")).unlink()
+    cache = tmp_path / "cache"
+    th = _prebuild(bad, load_params(_params_file(tmp_path, cache)))
+    th.join()
+    assert not list((cache / "store").glob("check/*/.complete"))
+    assert not list((cache / "store").glob("check/.*.partial"))
+    assert _prebuild(tmp_path / "no-such-session", load_params(_params_file(tmp_path, cache))) is None
 
 
 def test_frame_cache_changes_no_artifact(sim_session, tmp_path):

@@ -79,6 +79,33 @@ def test_content_keys_and_downstream_only(stages, tmp_path):
     assert _count(calls) == {"first": 2, "second": 4}
 
 
+def test_concurrent_callers_build_a_stage_once(stages, tmp_path):
+    """Two threads asking for the same stage folder (the flow's task while the CLI pre-builds it): one build."""
+    import threading
+    import time
+
+    root, *_ = stages
+    from tasks.cache import stage_task
+
+    calls = []
+
+    @stage_task("t_slow")
+    def slow(out: Path, x: int) -> None:
+        calls.append(x)
+        time.sleep(0.3)
+        (out / "v.txt").write_text(str(x))
+
+    got = []
+    threads = [threading.Thread(target=lambda: got.append(slow.fn(store=root / "store", x=7))) for _ in range(3)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert calls == [7]
+    assert len(set(got)) == 1 and (got[0] / "v.txt").read_text() == "7"
+    assert slow.fn(store=root / "store", x=8) != got[0] and calls == [7, 8]  # another key: its own build
+
+
 def test_failed_stage_leaves_nothing(stages, tmp_path):
     root, *_ = stages
     from tasks.cache import stage_task
