@@ -36,6 +36,26 @@ def test_se3_exp_log_match_gtsam():
         np.testing.assert_allclose(se3_log(Ti), gtsam.Pose3.Logmap(gtsam.Pose3(G)), atol=1e-9)
 
 
+def test_single_vector_exp_is_the_batched_formula_bit_for_bit():
+    """se3_exp's fast path for one (6,) vector gives exactly what the batched expressions give, for
+    zero, tiny (both small-angle branches), ordinary and large angles; and matches GTSAM."""
+    from dynopets.geometry.se3 import _left_jacobian_so3, make_T
+
+    rng = np.random.default_rng(5)
+    for k in range(4000):
+        xi = rng.normal(size=6) * 10 ** rng.uniform(-12, 0.6)
+        if k % 7 == 0:
+            xi[:3] = 0.0
+        elif k % 7 == 1:
+            xi[:3] *= 1e-7 / np.linalg.norm(xi[:3])  # between the 1e-8 and 1e-6 branch thresholds
+        w, v = xi[:3], xi[3:]
+        ref = make_T(so3_exp(w), np.einsum("...ij,...j->...i", _left_jacobian_so3(w), v))
+        got = se3_exp(xi)
+        assert np.array_equal(got, ref), (k, xi, np.abs(got - ref).max())
+        if k % 50 == 0:
+            np.testing.assert_allclose(got, gtsam.Pose3.Expmap(xi).matrix(), atol=1e-12)
+
+
 def test_adjoint_matches_gtsam_and_identity():
     rng = np.random.default_rng(1)
     T = se3_exp(_rand_xi(rng, 10))

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dynopets.geometry.se3 import inv_T, make_T, se3_exp, se3_log
+from dynopets.geometry.se3 import inv_T, make_T, se3_exp, se3_log, skew
 from dynopets.relative.config import RelativeParams
-from dynopets.relative.information import inv_sym3, mahalanobis2, normal_equations, point_information, residual_jacobian
+from dynopets.relative.information import inv_sym3, mahalanobis2, median, normal_equations, point_information, residual_jacobian
 from dynopets.relative.registration import kabsch, ransac_rigid, refine
 from dynopets.relative.solve import FrameObs, solve_edge
 
@@ -134,6 +134,22 @@ def test_fast_kernels_match_their_textbook_forms():
     b_ref = sum(w[k] * J[k].T @ Lam[k] @ res[k] for k in range(n))
     np.testing.assert_allclose(A, A_ref, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(b, b_ref, rtol=1e-10, atol=1e-10)
+    # J_k = [[y_k]_x, -I]: the flat-index construction against skew(), per point
+    y = p @ M[:3, :3].T + M[:3, 3]
+    for k in range(n):
+        np.testing.assert_array_equal(J[k], np.hstack([skew(y[k]), -np.eye(3)]))
+    # the median of the GN scale: np.median's value exactly, odd and even lengths, and NaN
+    for m in (1, 2, 7, 40):
+        x = rng.normal(size=m) ** 2
+        assert median(x) == float(np.median(x))
+    assert np.isnan(median(np.array([1.0, np.nan, 2.0])))
+    # the adjugate reads only the upper triangle (C may be asymmetric by rounding)
+    Cu = np.triu(C) + np.triu(C, 1).transpose(0, 2, 1)
+    Cl = Cu.copy()
+    Cl[:, 1, 0] += 1.0
+    Cl[:, 2, 0] -= 2.0
+    Cl[:, 2, 1] += 3.0
+    np.testing.assert_array_equal(inv_sym3(Cl), inv_sym3(Cu))
 
 
 def test_refine_minimises_the_mahalanobis_cost():

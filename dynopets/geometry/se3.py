@@ -146,10 +146,37 @@ def se3_exp(xi: ArrayLike) -> NDArray[np.float64]:
     T : ndarray, shape (4, 4) or (N, 4, 4)
     """
     xi = np.asarray(xi, dtype=np.float64)
+    if xi.shape == (6,):
+        return _se3_exp_one(xi)
     w, v = xi[..., :3], xi[..., 3:]
     R = so3_exp(w)
     t = np.einsum("...ij,...j->...i", _left_jacobian_so3(w), v)
     return make_T(R, t)
+
+
+def _se3_exp_one(xi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`se3_exp` of one ``(6,)`` vector: the same floating-point results as the batched path
+    (bit-identical, tested) without its broadcasting and branch masks, which cost 80 us a call.
+    Gauss-Newton loops call it once per iteration."""
+    w, v = xi[:3], xi[3:]
+    th = np.linalg.norm(w, axis=-1)
+    th2 = th * th  # what ``th**2`` gives on arrays (a scalar's ``**2`` goes through pow and may round differently)
+    W = skew(w)
+    WW = W @ W
+    eye = np.eye(3)
+    if th < 1e-8:
+        A, B = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        A, B = np.sin(th) / th, (1.0 - np.cos(th)) / th2
+    if th < 1e-6:
+        B2, C = 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+    else:  # the cube on a 0-d array: numpy's array power loop, as the batched path (a scalar's differs)
+        B2, C = (1.0 - np.cos(th)) / th2, (th - np.sin(th)) / np.power(np.asarray(th), 3)
+    T = np.zeros((4, 4))
+    T[:3, :3] = eye + A * W + B * WW
+    T[:3, 3] = np.einsum("...ij,...j->...i", eye + B2 * W + C * WW, v)
+    T[3, 3] = 1.0
+    return T
 
 
 def se3_log(T: ArrayLike) -> NDArray[np.float64]:

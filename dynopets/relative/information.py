@@ -55,13 +55,18 @@ def inv_sym3(C: NDArray) -> NDArray:
     -------
     Cinv : ndarray, shape (n, 3, 3)
     """
-    a, b, c = C[:, 0, 0], C[:, 0, 1], C[:, 0, 2]
-    d, e, f = C[:, 1, 1], C[:, 1, 2], C[:, 2, 2]
-    A, B, G = d * f - e * e, c * e - b * f, b * e - c * d
-    D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
-    det = a * A + b * B + c * G
-    out = np.stack([A, B, G, B, D, E, G, E, F], axis=-1).reshape(-1, 3, 3)
-    return out / det[:, None, None]
+    F = C.reshape(-1, 9)
+    # cofactors A, B, G, D, E, F (same products and differences as written out: d f - e e, c e - b f, ...)
+    cof = F[:, _COF_L1] * F[:, _COF_L2] - F[:, _COF_R1] * F[:, _COF_R2]
+    det = F[:, 0] * cof[:, 0] + F[:, 1] * cof[:, 1] + F[:, 2] * cof[:, 2]
+    return (cof[:, _COF_SYM] / det[:, None]).reshape(-1, 3, 3)
+
+
+# flat indices of a 3x3 (a b c / . d e / . . f = 0 1 2 / . 4 5 / . . 8): the six cofactors
+# A = d f - e e, B = c e - b f, G = b e - c d, D = a f - c c, E = b c - a e, F = a d - b b
+_COF_L1, _COF_L2 = np.array([4, 2, 1, 0, 1, 0]), np.array([8, 5, 5, 8, 2, 4])
+_COF_R1, _COF_R2 = np.array([5, 1, 2, 2, 0, 1]), np.array([5, 8, 4, 2, 5, 1])
+_COF_SYM = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])  # [A B G; B D E; G E F]
 
 
 def mahalanobis2(r: NDArray, Lam: NDArray) -> NDArray:
@@ -81,11 +86,22 @@ def residual_jacobian(M: NDArray, p: NDArray) -> NDArray:
     -------
     J : ndarray, shape (n, 3, 6)
     """
-    y = p @ M[:3, :3].T + M[:3, 3]
-    J = np.zeros((len(p), 3, 6))
-    J[:, :, :3] = skew(y)
-    J[:, :, 3:] = -np.eye(3)
-    return J
+    return jacobian_at(p @ M[:3, :3].T + M[:3, 3])
+
+
+#: flat positions in a 3 x 6 ``J_k`` of ``[y]_x`` (from ``y[_SKEW_SRC] * _SKEW_SIGN``) and of ``-I``
+_SKEW_POS = np.array([1, 2, 6, 8, 12, 13])
+_SKEW_SRC = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+_MINUS_I_POS = np.array([3, 10, 17])
+
+
+def jacobian_at(y: NDArray) -> NDArray:
+    """``J_k = [[y_k]_x, -I_3]`` for the transformed points ``y_k = R p_k + t``, shape (n, 3, 6)."""
+    J = np.zeros((len(y), 18))
+    J[:, _SKEW_POS] = y[:, _SKEW_SRC] * _SKEW_SIGN
+    J[:, _MINUS_I_POS] = -1.0
+    return J.reshape(-1, 3, 6)
 
 
 def normal_equations(M: NDArray, p: NDArray, q: NDArray, Lam: NDArray, w: NDArray) -> tuple[NDArray, NDArray]:
@@ -105,9 +121,26 @@ def normal_equations(M: NDArray, p: NDArray, q: NDArray, Lam: NDArray, w: NDArra
     A : ndarray, shape (6, 6)
     b : ndarray, shape (6,)
     """
-    J = residual_jacobian(M, p)
-    r = p @ M[:3, :3].T + M[:3, 3] - q
+    y = p @ M[:3, :3].T + M[:3, 3]
+    return normal_equations_at(y, y - q, Lam, w)
+
+
+def normal_equations_at(y: NDArray, r: NDArray, Lam: NDArray, w: NDArray) -> tuple[NDArray, NDArray]:
+    """:func:`normal_equations` from the transformed points ``y = R p + t`` (n, 3) and residuals ``r = y - q``."""
+    J = jacobian_at(y)
     WLJ = (w[:, None, None] * np.matmul(Lam, J)).reshape(-1, 6)  # (3 n, 6): w_k Lam_k J_k stacked
     A = J.reshape(-1, 6).T @ WLJ
     b = WLJ.T @ r.reshape(-1)
     return 0.5 * (A + A.T), b
+
+
+def median(x: NDArray) -> float:
+    """``np.median`` of a 1-D array (the same value, bit for bit), without its generality's overhead."""
+    n = len(x)
+    if n == 0 or not np.isfinite(x).all():
+        return float(np.median(x))
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2.0)

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dynopets.geometry.se3 import make_T, se3_exp
-from dynopets.relative.information import CHI2_3_MEDIAN, mahalanobis2, normal_equations, point_information
+from dynopets.relative.information import CHI2_3_MEDIAN, mahalanobis2, median, normal_equations_at, point_information
 
 
 def kabsch(p: NDArray, q: NDArray, w: NDArray | None = None) -> tuple[NDArray, NDArray]:
@@ -39,27 +39,39 @@ def kabsch(p: NDArray, q: NDArray, w: NDArray | None = None) -> tuple[NDArray, N
     """
     p = np.asarray(p, np.float64)
     q = np.asarray(q, np.float64)
-    w = np.ones(p.shape[:-1]) if w is None else np.asarray(w, np.float64)
-    ws = w.sum(axis=-1, keepdims=True)
-    pm = (w[..., None] * p).sum(axis=-2) / ws
-    qm = (w[..., None] * q).sum(axis=-2) / ws
-    pc, qc = p - pm[..., None, :], q - qm[..., None, :]
-    H = np.einsum("...n,...ni,...nj->...ij", w, pc, qc)
+    if w is None:
+        pm, qm = p.mean(axis=-2), q.mean(axis=-2)
+        pc, qc = p - pm[..., None, :], q - qm[..., None, :]
+        H = np.swapaxes(pc, -1, -2) @ qc
+    else:
+        w = np.asarray(w, np.float64)
+        ws = w.sum(axis=-1, keepdims=True)
+        pm = (w[..., None] * p).sum(axis=-2) / ws
+        qm = (w[..., None] * q).sum(axis=-2) / ws
+        pc, qc = p - pm[..., None, :], q - qm[..., None, :]
+        H = np.swapaxes(w[..., None] * pc, -1, -2) @ qc
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(np.swapaxes(Vt, -1, -2) @ np.swapaxes(U, -1, -2)))
     d = np.where(d == 0, 1.0, d)
-    D = np.zeros(H.shape)
-    D[..., 0, 0] = D[..., 1, 1] = 1.0
-    D[..., 2, 2] = d
-    R = np.swapaxes(Vt, -1, -2) @ D @ np.swapaxes(U, -1, -2)
+    Vt = Vt.copy()
+    Vt[..., 2, :] *= d[..., None]  # V diag(1, 1, d) = (diag(1, 1, d) V^T)^T
+    R = np.swapaxes(Vt, -1, -2) @ np.swapaxes(U, -1, -2)
     t = qm - np.einsum("...ij,...j->...i", R, pm)
     return R, t
 
 
 def _residual_norms(R: NDArray, t: NDArray, p: NDArray, q: NDArray) -> NDArray:
-    """|R_h p_k + t_h - q_k| for hypotheses h, shape (H, n)."""
-    d = np.matmul(p, R.transpose(0, 2, 1)) + (t[:, None, :] - q[None])  # (H, n, 3)
-    return np.sqrt(np.einsum("hni,hni->hn", d, d))
+    """|R_h p_k + t_h - q_k| for hypotheses h, shape (H, n).
+
+    One ``(n, 3) x (3, 3 H)`` product, then the squared norm summed per coordinate on ``(n, H)`` blocks
+    (a broadcast matmul and an einsum over the 3-axis cost 2-3x more)."""
+    X = R.transpose(2, 1, 0).reshape(3, -1)  # X[j, i H + h] = R[h, i, j]
+    Y = (p @ X).reshape(len(p), 3, len(R))  # Y[k, i, h] = (R_h p_k)_i
+    s = np.zeros((len(p), len(R)))
+    for i in range(3):
+        di = Y[:, i, :] + (t[:, i][None, :] - q[:, i][:, None])
+        s += di * di
+    return np.sqrt(s).T
 
 
 def ransac_rigid(
@@ -186,13 +198,15 @@ def refine(
     """
     last: list = []  # (M, values) of the latest evaluation: a new round and the final pass start where one ended
 
-    def residuals(M: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-        """Pair information, residuals and squared Mahalanobis distances at ``M`` (read-only arrays)."""
+    def residuals(M: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Pair information, transformed points ``R p + t``, residuals and squared Mahalanobis distances
+        at ``M`` (read-only arrays)."""
         if last and np.array_equal(last[0], M):
             return last[1]
         Lam = point_information(M[:3, :3], Sp, Sq)
-        r = p @ M[:3, :3].T + M[:3, 3] - q
-        last[:] = [M.copy(), (Lam, r, mahalanobis2(r, Lam))]
+        y = p @ M[:3, :3].T + M[:3, 3]
+        r = y - q
+        last[:] = [M.copy(), (Lam, y, r, mahalanobis2(r, Lam))]
         return last[1]
 
     def huber(w: NDArray, d2: NDArray, s2: float) -> NDArray:
@@ -205,14 +219,14 @@ def refine(
     s2 = 1.0
     for _round in range(3 if iters > 0 else 0):
         for _ in range(iters):
-            Lam, r, d2 = residuals(M)
+            Lam, y, r, d2 = residuals(M)
             if inl.sum() < 3:
                 break
-            s2 = max(float(np.median(d2[inl])) / CHI2_3_MEDIAN, 1e-300)
+            s2 = max(median(d2[inl]) / CHI2_3_MEDIAN, 1e-300)
             w = inl.astype(np.float64)
             if huber_k is not None:
                 w = huber(w, d2, s2)
-            A, b = normal_equations(M, p, q, Lam, w)
+            A, b = normal_equations_at(y, r, Lam, w)
             try:
                 delta = -np.linalg.solve(A, b)
             except np.linalg.LinAlgError:
@@ -220,23 +234,23 @@ def refine(
             M = se3_exp(-delta) @ M
             if np.abs(delta).max() < 1e-8:
                 break
-        Lam, r, d2 = residuals(M)
+        Lam, y, r, d2 = residuals(M)
         if inl.sum() < 3:
             break
-        s2 = max(float(np.median(d2[inl])) / CHI2_3_MEDIAN, 1e-300)
+        s2 = max(median(d2[inl]) / CHI2_3_MEDIAN, 1e-300)
         new = d2 / s2 < inlier_chi2
         if np.array_equal(new, inl) or new.sum() < 3:
             break
         inl = new
     w = inl.astype(np.float64)
-    Lam, r, d2 = residuals(M)
+    Lam, y, r, d2 = residuals(M)
     if huber_k is not None and inl.sum() >= 3:
         w = huber(w, d2, s2)
     n = int(inl.sum())
     dof = 3 * n - 6
     s2_final = float((w * d2).sum() / dof) if dof > 0 else np.inf
     s2_final = max(s2_final, variance_floor)
-    A, _ = normal_equations(M, p, q, Lam, w)
+    A, _ = normal_equations_at(y, r, Lam, w)
     rmse = float(np.sqrt(np.mean(np.sum(r[inl] ** 2, axis=1)))) if n else np.inf
     return Refined(M=M, info=A / s2_final, s2=s2_final, inliers=inl, weights=w, rmse=rmse)
 

@@ -133,13 +133,6 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
         M, info, rmse, s2 = res.M, res.info, res.rmse, res.s2
     resid = np.linalg.norm(p @ M[:3, :3].T + M[:3, 3] - q, axis=1)
     k = int(inl.sum())
-    moments = None
-    if params.correlated_errors and k >= 3:
-        Lam = point_information(M[:3, :3], Sp[inl], Sq[inl])
-        moments = correlation_moments(
-            M, p[inl], q[inl], Lam, res.weights[inl], s2, b.uv[ib][inl], list(params.corr_lengths_px),
-            np.asarray(params.corr_bin_edges_px, np.float64), params.corr_max_points, rng,
-        )
     kw = dict(n_inliers=k, rmse=rmse, inliers=inl, residual=resid, s2=s2)
     min_k = params.long_min_inliers if b.row - a.row >= params.long_edge_frames else params.min_inliers
     if k < min_k:
@@ -156,6 +149,13 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
     if omega > params.max_angular_speed_dps:
         return _reject(
             f"implausible_rotation: {omega:.0f} deg/s > {params.max_angular_speed_dps:.0f} deg/s over {dt:.3f} s", ids, M, **kw
+        )
+    moments = None  # only accepted edges take part in the session's correlation fit (the last use of rng)
+    if params.correlated_errors and k >= 3:
+        Lam = point_information(M[:3, :3], Sp[inl], Sq[inl])
+        moments = correlation_moments(
+            M, p[inl], q[inl], Lam, res.weights[inl], s2, b.uv[ib][inl], list(params.corr_lengths_px),
+            np.asarray(params.corr_bin_edges_px, np.float64), params.corr_max_points, rng,
         )
     return EdgeResult(
         M=M, info=info, n_inliers=k, rmse=rmse, reason="", ids=ids, inliers=inl, residual=resid, s2=s2, moments=moments
