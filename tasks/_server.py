@@ -134,6 +134,9 @@ def server_env(db: Path, base: dict[str, str] | None = None) -> dict[str, str]:
     if is_migrated(db):
         env.setdefault("PREFECT_API_DATABASE_MIGRATE_ON_START", "false")
         env.setdefault("PREFECT_API_BLOCKS_REGISTER_ON_START", "false")
+        # with registration off, the memo check around it would still import every installed Prefect
+        # collection first (prefect-dask pulls in dask.distributed): 0.6 s of the server's boot
+        env.setdefault("PREFECT_SERVER_MEMOIZE_BLOCK_AUTO_REGISTRATION", "false")
     return env
 
 

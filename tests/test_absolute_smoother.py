@@ -223,3 +223,13 @@ def test_deterministic():
     a = smooth_estimates(_est(t, Tm), P_SYN)
     b = smooth_estimates(_est(t, Tm), P_SYN)
     assert np.array_equal(a.T_refined, b.T_refined) and np.array_equal(a.flags, b.flags)
+
+
+def test_gate_is_scipy_chi2_ppf_exactly():
+    """The gate's chi-square quantile (6 dof), computed without importing scipy.stats, is scipy's value."""
+    from scipy.stats import chi2
+
+    from dynopets.absolute.smoother import _chi2_6_ppf
+
+    for p in (0.5, 0.9, 0.95, 0.99, 0.9995, 0.99999, 1 - 1e-9):
+        assert _chi2_6_ppf(p) == float(chi2.ppf(p, 6)), p

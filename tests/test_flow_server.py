@@ -164,7 +164,8 @@ def test_migration_check_skipped_only_on_a_marked_home_of_this_version(tmp_path,
 
     db = tmp_path / "home" / "prefect.db"
     db.parent.mkdir()
-    flags = ("PREFECT_API_DATABASE_MIGRATE_ON_START", "PREFECT_API_BLOCKS_REGISTER_ON_START")
+    flags = ("PREFECT_API_DATABASE_MIGRATE_ON_START", "PREFECT_API_BLOCKS_REGISTER_ON_START",
+             "PREFECT_SERVER_MEMOIZE_BLOCK_AUTO_REGISTRATION")
     base = {"PATH": "/bin"}
     assert not any(f in _server.server_env(db, base) for f in flags), "no database yet: the server must migrate"
     db.write_bytes(b"")

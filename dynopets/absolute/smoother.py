@@ -20,7 +20,7 @@ from enum import IntFlag
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from dynopets.absolute.config import SmootherParams
 from dynopets.absolute.ekf import Noise
@@ -62,6 +62,12 @@ def flag_label(f: int) -> str:
         return "symmetry_remapped"
     return "accepted"
 
+
+
+def _chi2_6_ppf(p: float) -> float:
+    """``scipy.stats.chi2.ppf(p, 6)`` by its own formula ``2 P^-1(3, p)`` (the same value, tested), without
+    importing scipy.stats (0.8 s of the flow's start-up)."""
+    return float(2.0 * gammaincinv(3.0, p))
 
 @dataclass
 class SmoothResult:
@@ -251,13 +257,13 @@ def smooth_estimates(
     usable = valid & ~vetoed
     Rm = measurement_cov(est.score, p)
     nm = noise_model(p)
-    gate = float(chi2.ppf(p.gate_prob, 6))
+    gate = _chi2_6_ppf(p.gate_prob)
     segs = build_segments(
         t, Tz, Rm, usable, nm, p.init_sigma_w, p.init_sigma_v,
-        float(chi2.ppf(p.segment_gate_prob, 6)), p.max_open_segments, p.segment_max_gap_s, sym,
+        _chi2_6_ppf(p.segment_gate_prob), p.max_open_segments, p.segment_max_gap_s, sym,
     )
     rows = chain_segments(segs, t, Tz, Rm, nm, p.init_sigma_w, p.init_sigma_v,
-                          float(chi2.ppf(p.segment_gate_prob, 6)), sym)
+                          _chi2_6_ppf(p.segment_gate_prob), sym)
     used = np.zeros(len(t), bool)
     used[rows] = True
     need = max(p.min_inliers, int(np.ceil(p.min_inlier_fraction * n_valid)))
