@@ -15,6 +15,10 @@ Every run uses a fresh cache folder (stage store and Prefect home). The Prefect 
 from this machine's migrated template database (tasks/_server.py) unless --fresh-prefect, which
 measures the very first run on a machine (no template: Prefect migrates its database).
 
+Each run is bracketed by a machine probe (a 10M-iteration Python loop in a fresh interpreter, printed
+before and after): this shared machine's speed drifts by up to 1.7x, so figures are comparable only at
+similar probes or alternated.
+
 Sessions are reused when present under --root. Without --with-mocap the flow has no calibration, so the
 clock sync / VO stage does not run.
 """
@@ -34,6 +38,16 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def machine_probe_s() -> float:
+    """Seconds of a 10M-iteration empty Python loop in a fresh interpreter: this machine's speed of the moment.
+
+    The shared 2-core machine drifts by up to 1.7x within an hour (0.32 s to 0.55 s for this loop),
+    so every throughput figure is printed with the probe taken just before and after its run.
+    """
+    code = "import time\nt = time.perf_counter()\nfor _ in range(10_000_000):\n    pass\nprint(time.perf_counter() - t)"
+    return float(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout)
 
 
 def main() -> None:
@@ -73,6 +87,7 @@ def main() -> None:
         env = dict(os.environ, DYNOPETS_CACHE_DIR=str(work / "cache"))
         if a.fresh_prefect:
             env["DYNOPETS_PREFECT_TEMPLATE_DIR"] = str(work / "no-template")
+        probe0 = machine_probe_s()
         ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(sess), "--out", str(work / "out"), "--params", str(pf), *extra],
@@ -81,6 +96,7 @@ def main() -> None:
         ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # every process of the run (server, workers, ffmpeg) was waited for
         cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        probe1 = machine_probe_s()
         rep = json.loads((work / "out" / "report.json").read_text())
         n = rep["n_frames"]
         tot = rep["timing"]["total"]
@@ -88,7 +104,8 @@ def main() -> None:
         split = "" if start_s is None else f" = start-up {start_s:.1f} + flow {flow_s:.1f} + export/exit {wall - start_s - flow_s:.1f}"
         print(f"\n== {mode}: {n} frames in {wall:.1f} s (whole process{split}) = {n / wall:.1f} frames/s; "
               f"flow alone {n / flow_s:.1f} frames/s; CPU {cpu:.1f} s (user + system, all processes); peak RSS of children so far {peak:.0f} MB; "
-              f"load average {os.getloadavg()[0]:.2f} at the end; Prefect {'fresh (no template)' if a.fresh_prefect else 'template-seeded'}")
+              f"load average {os.getloadavg()[0]:.2f} at the end; Prefect {'fresh (no template)' if a.fresh_prefect else 'template-seeded'}; "
+              f"machine probe (10M-iteration loop) {probe0:.2f} s before, {probe1:.2f} s after")
         for k, v in rep["timing"].items():
             if k != "total":
                 print(f"   {k:<12} compute {v['compute_s']} s, waited {v['wall_s']} s")

@@ -84,13 +84,12 @@ def write_diagnostics(
         rec = open_recording(f"{s.name}-annotation", tmp_r)
         _log_static(rec, s, sources)
     if mp4 is not None:
-        import imageio.v2 as imageio
+        from dynopets.viz.video import VideoWriter
 
         mp4 = Path(mp4)
         tmp_v = mp4.with_name(f".{mp4.stem}.partial.mp4")
-        writer = imageio.get_writer(str(tmp_v), fps=s.meta.sensor.fps, codec="libx264", quality=None, macro_block_size=16,
-                                    ffmpeg_params=["-threads", "1", "-preset", video_preset, "-crf", str(int(video_crf))],
-                                    ffmpeg_log_level="error")
+        sen = s.meta.sensor
+        writer = VideoWriter(tmp_v, (sen.rgb.width, sen.rgb.height), sen.fps, video_preset, video_crf)
     bar, task = _progress(s.n_frames, f"diagnostics {s.name}", progress)
     ok = False
     try:
@@ -100,21 +99,27 @@ def write_diagnostics(
         def load(i: int) -> tuple:
             """Frame ``i``'s overlay (drawn, and JPEG-encoded for rerun), mask and depth; on a worker thread."""
             want_img = rec is not None and i % every_nth == 0
-            img = jpeg = None
+            video = jpeg = None
             if writer is not None or want_img:
                 img = overlay_frame(s.rgb(i), {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
                                     label=f"frame {int(s.frame_ids[i])} {flags[i]}")
                 if want_img:
                     jpeg = rr.Image(img).compress(jpeg_quality=jpeg_quality)
-            return img, jpeg, s.mask(i) if want_img else None, s.depth_raw(i) if want_img else None
+                if writer is not None:
+                    video = writer.prepare(img)  # I420 for the encoder
+            if not want_img:
+                return video, None, None, None
+            # the archetypes' arrow conversion happens here, off the logging thread
+            seg = rr.SegmentationImage(s.mask(i).astype(np.uint8))
+            return video, jpeg, seg, _depth_archetype(s, i)
 
         # two threads decode, draw and encode (OpenCV and Pillow release the GIL) while this one logs and
         # feeds the encoder; results come in frame order, so the files do not depend on the threads
-        for i, (img, jpeg, mask, depth) in prefetched(load, range(s.n_frames), ahead=6, workers=2):
+        for i, (video, jpeg, seg, depth) in prefetched(load, range(s.n_frames), ahead=6, workers=2):
             if jpeg is not None:
-                _log_images(rec, s, i, jpeg, mask, depth)
+                _log_images(rec, s, i, jpeg, seg, depth)
             if writer is not None:
-                writer.append_data(img)
+                writer.write(video)
             if bar is not None:
                 bar.advance(task)
         ok = True
@@ -166,10 +171,22 @@ def _log_columns(rec, s: Session, sources: dict, series: dict, flags: list[str])
         rec.send_columns("series/flagged", indexes=_time_columns(s, rows), columns=rr.Scalars.columns(scalars=np.ones(len(rows))))
 
 
-def _log_images(rec, s: Session, i: int, jpeg, mask: NDArray[np.bool_] | None, depth_raw: NDArray[np.uint16] | None) -> None:
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _depth_archetype(s: Session, i: int):
+    """Frame ``i``'s raw depth for rerun: the session's own 16-bit PNG as it is (no decoding, no
+    re-encoding; 135 KB a frame at 640x480 against 614 KB raw), else the decoded uint16 image."""
+    meter = 1.0 / s.meta.sensor.depth_scale_m  # native units per metre
+    blob = s.depth_path(i).read_bytes()
+    if blob.startswith(_PNG_SIGNATURE):
+        return rr.EncodedDepthImage(blob=blob, media_type=rr.components.MediaType.PNG, meter=meter)
+    return rr.DepthImage(s.depth_raw(i), meter=meter)
+
+
+def _log_images(rec, s: Session, i: int, jpeg, seg, depth) -> None:
+    """Frame ``i``'s overlay, mask and depth (archetypes built by the worker threads)."""
     set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
     rec.log("camera/rgb/overlay", jpeg)
-    if mask is not None:
-        rec.log("camera/rgb/mask", rr.SegmentationImage(mask.astype(np.uint8)))
-    # raw uint16 depth with its scale: half the bytes of float metres
-    rec.log("depth", rr.DepthImage(depth_raw, meter=1.0 / s.meta.sensor.depth_scale_m))
+    rec.log("camera/rgb/mask", seg)
+    rec.log("depth", depth)
