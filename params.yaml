@@ -478,7 +478,7 @@ fusion:
     max_rmse_mm: 4.0
     max_correction_mm: 20.0
     max_correction_deg: 10.0
-    workers: 2                # threads aligning anchors (results do not depend on it)
+    workers: 2                # worker processes aligning anchors, the pool of the relative edges (results do not depend on it)
     check_frames: 8           # reliable frames aligned first; most failing = model not in the poses' frame: no anchors
     witness: true             # a reliable prior blamed only by chain/residual stays when its depth corroborates it
     every_n: 5                # also anchor every n-th frame (0 = only the frames the graph barely observes)

@@ -134,7 +134,7 @@ def test_anchors_pull_perturbed_poses_to_the_truth_on_simulated_depth():
     assert np.median(after) < 1.5e-3 < np.median(before)
 
 
-def test_threads_do_not_change_the_anchors():
+def test_worker_processes_do_not_change_the_anchors():
     root, s, T, model = _sim()
     f = [int(x) for x in s.frame_ids[:8]]
     T0 = [make_T(np.eye(3), [0.004, -0.002, 0.003]) @ T[k] for k in range(8)]

@@ -287,18 +287,27 @@ class DepthAnchors:
         return self.s.meta.masks is not None
 
     def align_all(self, frames: list[int], T_o2c: list[Array], T_o2c_alt: list[Array | None]) -> list[Anchor]:
-        """:meth:`align` over many frames, on ``params.workers`` threads (results in input order).
+        """:meth:`align` over many frames, on ``params.workers`` processes (results in input order).
 
         Each alignment is independent and deterministic, so the result does not depend on the
-        number of threads; image decoding and the larger numpy operations release the GIL.
+        number of workers (tested). The alignment is many small numpy operations that hold the
+        GIL (two threads were no faster than one), so the frames go, interleaved in
+        ``4 x workers`` chunks, to the process-wide pool (:mod:`dynopets.io.procpool`), whose
+        workers the relative edges have usually spawned already.
         """
-        from concurrent.futures import ThreadPoolExecutor
-
-        if self.p.workers <= 1 or len(frames) < 2:
+        if self.p.workers <= 1 or len(frames) < 2 * self.p.workers:
             return [self.align(f, T, A) for f, T, A in zip(frames, T_o2c, T_o2c_alt)]
-        self.model.nearest(np.zeros((1, 3)), 0.0)  # create the (lazily filled) lookup grid before the threads share it
-        with ThreadPoolExecutor(max_workers=self.p.workers) as pool:
-            return list(pool.map(self.align, frames, T_o2c, T_o2c_alt))
+        from dynopets.io.procpool import shared_pool
+
+        self.model.nearest(np.zeros((1, 3)), 0.0)  # build the (lazily filled) lookup grid once, before pickling
+        n = len(frames)
+        k = min(n, 4 * self.p.workers)
+        pool = shared_pool(self.p.workers)
+        futs = [pool.submit(_align_chunk, self, frames[c::k], T_o2c[c::k], T_o2c_alt[c::k]) for c in range(k)]
+        out: list[Anchor | None] = [None] * n
+        for c, f in enumerate(futs):
+            out[c::k] = f.result()
+        return out  # type: ignore[return-value]
 
     def align(self, frame: int, T_o2c: Array, T_o2c_alt: Array | None = None) -> Anchor:
         """Align frame ``frame`` starting from ``T_o2c`` (and ``T_o2c_alt``) and apply the gates.
@@ -363,3 +372,8 @@ class DepthAnchors:
         if why:
             a.used, a.reason, a.info = False, "; ".join(why), np.zeros((6, 6))
         return a
+
+
+def _align_chunk(anchors: DepthAnchors, frames: list[int], T_o2c: list[Array], T_o2c_alt: list[Array | None]) -> list[Anchor]:
+    """:meth:`DepthAnchors.align` of some frames, in a worker process."""
+    return [anchors.align(f, T, A) for f, T, A in zip(frames, T_o2c, T_o2c_alt)]

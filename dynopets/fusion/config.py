@@ -167,7 +167,7 @@ class AnchorParams(Section):
     max_rmse_mm: float = Field(4.0, gt=0, description="point-to-plane RMS residual above which the anchor is not used")
     max_correction_mm: float = Field(20.0, gt=0, description="a larger move from the fused pose is another basin, not a refinement")
     max_correction_deg: float = Field(10.0, gt=0)
-    workers: int = Field(2, ge=1, description="threads aligning anchors (results do not depend on it)")
+    workers: int = Field(2, ge=1, description="worker processes aligning anchors, shared with the relative edges (results do not depend on it)")
     check_frames: int = Field(8, ge=0, description="reliable frames aligned first: if most fail the gates, no anchors (model frame check)")
     witness: bool = Field(
         True, description="a reliable prior that only the chain or residual criterion blames is kept when its own depth "

@@ -10,13 +10,12 @@ order, so the result is identical to the sequential loop of
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from numpy.typing import NDArray
 
+from dynopets.io.procpool import shared_pool
 from dynopets.relative.config import RelativeParams
 from dynopets.relative.solve import EdgeResult
 from dynopets.relative.tracks import Tracks
@@ -65,10 +64,10 @@ def parallel_edge_loop(
     # the max-skip rows before it once more
     reach = edge_steps(params)[-1]
     bounds = chunk_bounds(n, max(workers, min(workers * params.chunks_per_worker, n // (2 * reach))))
-    # spawn: the caller may run in a thread pool (Prefect); forking a threaded process is unsafe
-    with ProcessPoolExecutor(max_workers=min(workers, len(bounds)), mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(_chunk, str(root), None if frames is None else str(frames), tracks, params, base, extent, lo, hi) for lo, hi in bounds]
-        parts = [f.result() for f in futs]
+    # the process-wide pool (spawned workers, kept warm for the fusion's depth anchors)
+    ex = shared_pool(workers)
+    futs = [ex.submit(_chunk, str(root), None if frames is None else str(frames), tracks, params, base, extent, lo, hi) for lo, hi in bounds]
+    parts = [f.result() for f in futs]
     results = [r for p in parts for r in p[0]]
     rows = [r for p in parts for r in p[1]]
     n_points = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0, np.int64)
