@@ -277,3 +277,16 @@ def test_correlated_errors_sandwich_information_is_honest_where_independent_is_n
             assert theta[0] > 0.9 and theta[1:].sum() < 0.1, theta
             m0 = ms[0]  # theta = (1, 0, ...) is A / s^2
             np.testing.assert_allclose(sandwich_information(m0, np.array([1.0, 0, 0, 0])), m0.A / m0.s2, rtol=1e-9)
+
+
+def test_edge_angle_matches_the_rotation_log():
+    """The motion test's single-matrix angle agrees with rot_angle_deg (the quaternion log) from 0 to 180 deg."""
+    from dynopets.geometry.se3 import rot_angle_deg
+    from dynopets.relative.solve import _angle_deg
+
+    rng = np.random.default_rng(11)
+    for ang in (0.0, 1e-9, 1e-4, 0.05, 1.0, 2.0, 3.0, np.pi - 1e-6, np.pi):
+        axis = rng.normal(size=3)
+        R = Rotation.from_rotvec(axis / np.linalg.norm(axis) * ang).as_matrix()
+        assert abs(_angle_deg(R) - rot_angle_deg(R)) < 1e-9, ang
+        assert abs(_angle_deg(R) - np.degrees(ang)) < 1e-6, ang

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from dynopets.geometry.se3 import inv_T, make_T, rot_angle_deg
+from dynopets.geometry.se3 import inv_T, make_T
 from dynopets.relative.config import RelativeParams
 from dynopets.relative.correlation import CorrelationMoments, correlation_moments
 from dynopets.relative.information import point_information
@@ -92,6 +92,13 @@ def _reject(reason: str, ids: NDArray, M: NDArray | None = None, **kw) -> EdgeRe
     )
 
 
+def _angle_deg(R: NDArray) -> float:
+    """Rotation angle of one rotation matrix (degrees), ``atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2)``: robust at
+    0 and 180 deg, and a tenth of the cost of the batched :func:`~dynopets.geometry.se3.rot_angle_deg`."""
+    s = 0.5 * np.sqrt((R[2, 1] - R[1, 2]) ** 2 + (R[0, 2] - R[2, 0]) ** 2 + (R[1, 0] - R[0, 1]) ** 2)
+    return float(np.degrees(np.arctan2(s, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))))
+
+
 def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng: np.random.Generator) -> EdgeResult:
     """Register the common tracks of two frames and decide whether the edge is usable.
 
@@ -145,7 +152,7 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
     speed = float(np.linalg.norm(M[:3, :3] @ c + M[:3, 3] - c)) / dt
     if speed > params.max_speed_mps:
         return _reject(f"implausible_speed: {speed:.2f} m/s > {params.max_speed_mps:.2f} m/s over {dt:.3f} s", ids, M, **kw)
-    omega = float(rot_angle_deg(M[:3, :3])) / dt
+    omega = _angle_deg(M[:3, :3]) / dt
     if omega > params.max_angular_speed_dps:
         return _reject(
             f"implausible_rotation: {omega:.0f} deg/s > {params.max_angular_speed_dps:.0f} deg/s over {dt:.3f} s", ids, M, **kw
