@@ -97,17 +97,17 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
         return record(name, fut, time.perf_counter())
 
     obj = meta.object
-    abs_src = _source(P.flow.absolute_source, meta.estimates.foundationpose, "foundationpose")
-    trk_src = _source(P.flow.tracks_source, meta.estimates.cotracker, "cotracker")
+    abs_src, trk_src = _sources(P, meta)
     check_f = check_stage.submit(**first["check"])
-    # the CAD stage reads only the scan, so it overlaps the check (which decodes every frame);
-    # everything that reads the session's frames waits for the check to pass
+    # the CAD stage reads only the scan, so it overlaps the check (which decodes every frame), and so do
+    # the imports of poses and tracks (they read no frame); the built-in estimator and tracker, and
+    # everything else that reads the session's frames, wait for the check to pass
     cad_f = cad_stage.submit(**first["cad"])
+    trk_f = tracks_stage.submit(**first["tracks"]) if "tracks" in first else None
+    raw_f = absolute_stage.submit(**first["absolute"]) if "absolute" in first else None  # the built-in one needs CAD
     frames = run("check", check_f)  # its folder holds the decoded frame cache (check.frame_cache)
-    trk_f = tracks_stage.submit(store=store, session=session, source=trk_src, params=P.relative)
-    raw_f = None  # an import does not need the CAD model; the built-in estimator does
-    if abs_src != "builtin":
-        raw_f = absolute_stage.submit(store=store, session=session, source=abs_src, model=None, params=P.absolute)
+    if trk_f is None:
+        trk_f = tracks_stage.submit(store=store, session=session, source=trk_src, params=P.relative)
     sync_f = None
     if calibration is None and calibration_session is not None:
         calibration = run("handeye", handeye_stage.submit(store=store, calib_session=Path(calibration_session).resolve(), params=P.calib, seed=P.seed))
@@ -149,8 +149,15 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     return export_artifacts(dest, session, stages, timing, params_digest(P_results))
 
 
+def _sources(P: Any, meta: Any) -> tuple[str, str]:
+    """The absolute-pose and track sources of this run (``flow.*_source`` against what the session has)."""
+    return (_source(P.flow.absolute_source, meta.estimates.foundationpose, "foundationpose"),
+            _source(P.flow.tracks_source, meta.estimates.cotracker, "cotracker"))
+
+
 def first_stages(session: Path, P: Any, meta: Any) -> dict[str, dict[str, Any]]:
-    """Task arguments of the stages that need nothing but the session: ``check`` and ``cad``.
+    """Task arguments of the stages that need nothing but the session and read none of its frames:
+    ``check``, ``cad``, and ``tracks`` / ``absolute`` when they are imports.
 
     Parameters
     ----------
@@ -167,13 +174,20 @@ def first_stages(session: Path, P: Any, meta: Any) -> dict[str, dict[str, Any]]:
     """
     store = Path(P.flow.cache_dir).resolve() / "store"
     obj = meta.object
-    return {"check": dict(store=store, session=session, params=P.check),
-            "cad": dict(store=store, scan=session / obj.scan, category=obj.category.value, name=obj.name, obj_id=obj.id,
-                        units=obj.scan_units.value, params=P.cad)}
+    out = {"check": dict(store=store, session=session, params=P.check),
+           "cad": dict(store=store, scan=session / obj.scan, category=obj.category.value, name=obj.name, obj_id=obj.id,
+                       units=obj.scan_units.value, params=P.cad)}
+    abs_src, trk_src = _sources(P, meta)
+    if trk_src != "builtin":
+        out["tracks"] = dict(store=store, session=session, source=trk_src, params=P.relative)
+    if abs_src != "builtin":
+        out["absolute"] = dict(store=store, session=session, source=abs_src, model=None, params=P.absolute)
+    return out
 
 
 def _prebuild(session: Path, P: Any) -> threading.Thread | None:
-    """Build the check stage's folder on a daemon thread while the local server boots.
+    """Build the check stage's folder (then the imports of tracks and poses, 0.3 s) on a daemon thread
+    while the local server boots.
 
     The check decodes every frame (its folder keeps them: the frame cache), about 3 s on a 500-frame
     640x480 session, the longest stage before the graph fans out, and the server's boot leaves a
@@ -197,13 +211,16 @@ def _prebuild(session: Path, P: Any) -> threading.Thread | None:
     except Exception:  # noqa: BLE001  (the flow reports a bad session)
         return None
 
-    def build(task: Any, kwargs: dict[str, Any]) -> None:
-        try:
-            task.fn(**kwargs)
-        except Exception as e:  # noqa: BLE001  (the flow's task runs the stage again and fails with it)
-            log.debug("pre-building %s failed (%s); the flow runs it", task.name, e)
+    def build() -> None:
+        for name, task in (("check", check_stage), ("tracks", tracks_stage), ("absolute", absolute_stage)):
+            if name in first:
+                try:
+                    task.fn(**first[name])
+                except Exception as e:  # noqa: BLE001  (the flow's task runs the stage again and fails with it)
+                    log.debug("pre-building %s failed (%s); the flow runs it", name, e)
+                    return
 
-    th = threading.Thread(target=build, args=(check_stage, first["check"]), name="prebuild-check", daemon=True)
+    th = threading.Thread(target=build, name="prebuild", daemon=True)
     th.start()
     return th
 

@@ -69,14 +69,15 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
 
     cache = tmp_path / "cache"
     p1 = _params_file(tmp_path, cache)
-    # the CLI pre-builds the check while the server boots: the flow must take that very folder
+    # the CLI pre-builds the check and the imports while the server boots: the flow must take those very folders
     _prebuild(sim_session.resolve(), load_params(p1)).join()
-    assert set(_stage_dirs(cache)) == {"check"}
-    (check_key,) = _stage_dirs(cache)["check"]
-    stamp = (cache / "store" / "check" / check_key / ".timing.json").read_text()
+    pre = _stage_dirs(cache)
+    assert set(pre) == {"check", "tracks", "absolute"} and all(len(v) == 1 for v in pre.values()), pre
+    stamps = {k: (cache / "store" / k / next(iter(v)) / ".timing.json").read_text() for k, v in pre.items()}
     dest = annotate_session(session=sim_session, params_file=p1)
-    assert _stage_dirs(cache)["check"] == {check_key}
-    assert (cache / "store" / "check" / check_key / ".timing.json").read_text() == stamp, "the flow rebuilt the check"
+    for k, v in pre.items():
+        assert _stage_dirs(cache)[k] == v
+        assert (cache / "store" / k / next(iter(v)) / ".timing.json").read_text() == stamps[k], f"the flow rebuilt {k}"
     names = {f.name for f in Path(dest).rglob("*")}
     for want in ("report.json", "edge_weights.csv", "raw_T_o2c.tum", "refined_T_o2c.tum", "rel_T_o2c.tum",
                  "fused_T_o2c.tum", "session.rrd", "overlay.mp4"):
