@@ -47,12 +47,46 @@ def start_server_early(argv: list[str]) -> bool:
         return False
 
 
+_EXIT: dict[str, int] = {}
+
+
+def _exit_now() -> None:
+    """The last exit handler of ``annotate``: skip the interpreter's teardown.
+
+    It runs after every other exit handler (registered first, run last): the local server and the
+    worker pool are stopped, logging is shut down, the artifacts were written, closed and renamed
+    before the flow returned. What is left is the finalisation of the imported libraries' modules
+    and objects, about 1 s of the process's wall time (0.1 s instead, measured).
+    """
+    if "code" in _EXIT:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT["code"])
+
+
 def main() -> None:
     """Console-script entry point."""
+    fast_exit = len(sys.argv) >= 2 and sys.argv[1] == "annotate"
+    if fast_exit:
+        import atexit
+
+        atexit.register(_exit_now)
     start_server_early(sys.argv)
     from dynopets.cli import main as cli_main
 
-    cli_main()
+    code: int | None = None  # stays None on KeyboardInterrupt: then the interpreter exits as usual
+    try:
+        cli_main()
+        code = 0
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+        raise
+    except Exception:
+        code = 1
+        raise
+    finally:
+        if fast_exit and code is not None:
+            _EXIT["code"] = code
 
 
 if __name__ == "__main__":  # spawned worker processes import this module as __mp_main__

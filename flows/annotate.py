@@ -249,6 +249,9 @@ def run_annotate(session: Path, out: Path | None = None, params_file: Path | Non
     from tasks import _server
 
     P = load_params(params_file)
+    meta = load_meta(Path(session).resolve())  # a session that cannot be read fails here, not in a flow run
+    if meta.object is None:
+        raise ValueError(f"{Path(session).resolve()}/session.yaml: no object block; annotate needs the object and its scan")
     _prebuild(Path(session).resolve(), P)
     _server.wait(while_waiting=_warm_up())
     fl = annotate_session.with_options(task_runner=ThreadPoolTaskRunner(max_workers=P.flow.task_threads))

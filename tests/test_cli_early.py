@@ -28,3 +28,24 @@ def test_early_start_only_for_annotate_with_a_readable_params_file(tmp_path, mon
     assert os.environ["DYNOPETS_CACHE_DIR"] == str((tmp_path / "c").resolve()) and calls == [1]
     monkeypatch.delenv("DYNOPETS_CACHE_DIR")
     assert start_server_early(["dynopets", "annotate", f"--params={pf}", "S"]) and calls == [1, 1]
+
+
+def test_annotate_exit_codes_and_messages_of_the_fast_exit(tmp_path):
+    """`annotate` leaves through os._exit after every exit handler: a bad session still exits 2 with the
+    message (no flow run, no traceback), and the local server it started is stopped."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    doc = yaml.safe_load((root / "params.yaml").read_text())
+    doc["flow"]["cache_dir"] = str(tmp_path / "cache")
+    pf = tmp_path / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc, sort_keys=False))
+    r = subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(tmp_path / "nothing"), "--params", str(pf)],
+                       capture_output=True, text=True, timeout=300, cwd=root)
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "session.yaml: not found" in r.stderr and "Traceback" not in r.stderr, r.stderr[-2000:]
+    log = next((tmp_path / "cache").rglob("server.log"), None)
+    if log is not None:  # the server was up: its CPU line is written by the stop handler, which ran before the exit
+        assert "dynopets: server CPU" in log.read_text()
