@@ -188,6 +188,15 @@ def export_artifacts(dest: Path, session: Path, stages: dict[str, Path | None], 
         for f in ("session.rrd", "overlay.mp4"):
             if (stages["diagnostics"] / f).exists():
                 shutil.copy(stages["diagnostics"] / f, tmp / f)
+        # the stages' own figures, which otherwise stay in the stage store
+        plots = {"smoother_innovations.png": stages["refined"] / "refined" / "innovations.png",
+                 "cad_before_after.png": stages["model"] / "model" / "before_after.png"}
+        if sync is not None:
+            plots["sync_profiles.png"] = sync / "sync" / "sync_profiles.png"
+        for name, src in plots.items():
+            if src.exists():
+                (tmp / "plots").mkdir(exist_ok=True)
+                shutil.copy(src, tmp / "plots" / name)
         refined_flags = [l.split(",")[2] for l in (stages["refined"] / "refined" / "flags.csv").read_text().splitlines()[1:]]
         from collections import Counter
 

@@ -80,7 +80,7 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
         assert (cache / "store" / k / next(iter(v)) / ".timing.json").read_text() == stamps[k], f"the flow rebuilt {k}"
     names = {f.name for f in Path(dest).rglob("*")}
     for want in ("report.json", "edge_weights.csv", "raw_T_o2c.tum", "refined_T_o2c.tum", "rel_T_o2c.tum",
-                 "fused_T_o2c.tum", "session.rrd", "overlay.mp4"):
+                 "fused_T_o2c.tum", "session.rrd", "overlay.mp4", "smoother_innovations.png", "cad_before_after.png"):
         assert want in names, want
     assert not [n for n in names if "partial" in n or n.endswith(".tmp")]
     rep = json.loads((Path(dest) / "report.json").read_text())
