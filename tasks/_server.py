@@ -61,7 +61,7 @@ from pathlib import Path
 _unmigrated: set[Path] = set()  # fresh home databases this process found without a template
 _server: dict = {}  # the early-started server: proc, url, log, db
 _SERVICES_OFF = ("SCHEDULER", "LATE_RUNS", "FOREMAN", "CANCELLATION_CLEANUP", "PAUSE_EXPIRATIONS", "REPOSSESSOR",
-                 "CLEANUP_RECONCILER")
+                 "CLEANUP_RECONCILER", "TRIGGERS")  # TRIGGERS: automations, which a private per-run server never has
 
 
 def _home_db() -> Path | None:
@@ -129,7 +129,8 @@ def server_env(db: Path, base: dict[str, str] | None = None) -> dict[str, str]:
     env = dict(os.environ if base is None else base, PREFECT_SERVER_UI_ENABLED="false", PREFECT_SERVER_ANALYTICS_ENABLED="false",
                PREFECT_UI_ENABLED="0", PREFECT__SERVER_EPHEMERAL="1", PREFECT__SERVER_FINAL="1")  # as Prefect's ephemeral server
     # the services Prefect's ephemeral server does not run either (nothing here is scheduled, deployed,
-    # paused or run by workers); it keeps the event, task-run-recorder, trigger and log services
+    # paused or run by workers), and the automation triggers (no automation exists on a private server);
+    # it keeps the event, task-run-recorder and log services
     env.update({f"PREFECT_SERVER_SERVICES_{name}_ENABLED": "false" for name in _SERVICES_OFF})
     if is_migrated(db):
         env.setdefault("PREFECT_API_DATABASE_MIGRATE_ON_START", "false")
