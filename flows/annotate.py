@@ -77,9 +77,7 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     """
     session = Path(session).resolve()
     P = load_params(params_file)
-    meta = load_meta(session)
-    if meta.object is None:
-        raise ValueError(f"{session}/session.yaml: no object block; annotate needs the object and its scan")
+    meta = _annotatable_meta(session)
     first = first_stages(session, P, meta)
     store = first["check"]["store"]
     dest = Path(out) if out is not None else Path(P.flow.artifacts_dir) / meta.name
@@ -149,6 +147,14 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     return export_artifacts(dest, session, stages, timing, params_digest(P_results))
 
 
+def _annotatable_meta(session: Path) -> Any:
+    """The session's meta (:func:`load_meta`), which must have the object block annotate needs."""
+    meta = load_meta(session)
+    if meta.object is None:
+        raise ValueError(f"{session}/session.yaml: no object block; annotate needs the object and its scan")
+    return meta
+
+
 def _sources(P: Any, meta: Any) -> tuple[str, str]:
     """The absolute-pose and track sources of this run (``flow.*_source`` against what the session has)."""
     return (_source(P.flow.absolute_source, meta.estimates.foundationpose, "foundationpose"),
@@ -204,10 +210,7 @@ def _prebuild(session: Path, P: Any) -> threading.Thread | None:
         None when the session cannot even be read (the flow reports why).
     """
     try:
-        meta = load_meta(session)
-        if meta.object is None:
-            return None
-        first = first_stages(session, P, meta)
+        first = first_stages(session, P, _annotatable_meta(session))
     except Exception:  # noqa: BLE001  (the flow reports a bad session)
         return None
 
@@ -249,10 +252,9 @@ def run_annotate(session: Path, out: Path | None = None, params_file: Path | Non
     from tasks import _server
 
     P = load_params(params_file)
-    meta = load_meta(Path(session).resolve())  # a session that cannot be read fails here, not in a flow run
-    if meta.object is None:
-        raise ValueError(f"{Path(session).resolve()}/session.yaml: no object block; annotate needs the object and its scan")
-    _prebuild(Path(session).resolve(), P)
+    root = Path(session).resolve()
+    _annotatable_meta(root)  # a session that cannot be read fails here, not in a flow run
+    _prebuild(root, P)
     _server.wait(while_waiting=_warm_up())
     fl = annotate_session.with_options(task_runner=ThreadPoolTaskRunner(max_workers=P.flow.task_threads))
     return fl(session=session, out=out, params_file=params_file, calibration=calibration, calibration_session=calibration_session)

@@ -68,3 +68,29 @@ def test_depth_goes_to_rerun_as_the_session_png(tmp_path):
     tif = tmp_path / "d.tiff"
     cv2.imwrite(str(tif), depth)
     assert isinstance(_depth_archetype(_S(tif), 0), rr.DepthImage)
+
+
+def test_diagnostics_of_a_session_without_masks(tmp_path):
+    """Masks are optional: the recording then has depth and overlays for every frame and no mask entity."""
+    import yaml
+
+    from dynopets.config import load_params
+    from dynopets.session import Session
+    from dynopets.sim.simulate import simulate_session
+    from dynopets.viz.annotate_log import write_diagnostics
+    from dynopets.viz.rr import rrd_summary
+
+    sim = load_params().sim.model_copy(update={"width": 160, "height": 120})
+    root = simulate_session(tmp_path / "s", sim, frames=5, seed=2, object_name="mug")
+    doc = yaml.safe_load((root / "session.yaml").read_text())
+    doc.pop("masks", None)
+    (root / "session.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    s = Session(root)
+    assert s.mask(0) is None
+    T = np.tile(np.eye(4), (s.n_frames, 1, 1))
+    T[:, 2, 3] = 0.5
+    write_diagnostics(s, tmp_path / "d.rrd", tmp_path / "d.mp4", {"raw": T}, np.array([0.05, 0.05, 0.05]), [""] * s.n_frames)
+    rows = rrd_summary(tmp_path / "d.rrd")
+    assert rows["/camera/rgb/overlay"] == rows["/depth"] == s.n_frames
+    assert "/camera/rgb/mask" not in rows
+    assert (tmp_path / "d.mp4").stat().st_size > 0

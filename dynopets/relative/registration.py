@@ -41,15 +41,13 @@ def kabsch(p: NDArray, q: NDArray, w: NDArray | None = None) -> tuple[NDArray, N
     q = np.asarray(q, np.float64)
     if w is None:
         pm, qm = p.mean(axis=-2), q.mean(axis=-2)
-        pc, qc = p - pm[..., None, :], q - qm[..., None, :]
-        H = np.swapaxes(pc, -1, -2) @ qc
     else:
         w = np.asarray(w, np.float64)
         ws = w.sum(axis=-1, keepdims=True)
         pm = (w[..., None] * p).sum(axis=-2) / ws
         qm = (w[..., None] * q).sum(axis=-2) / ws
-        pc, qc = p - pm[..., None, :], q - qm[..., None, :]
-        H = np.swapaxes(w[..., None] * pc, -1, -2) @ qc
+    pc, qc = p - pm[..., None, :], q - qm[..., None, :]
+    H = np.swapaxes(pc if w is None else w[..., None] * pc, -1, -2) @ qc
     U, _, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(np.swapaxes(Vt, -1, -2) @ np.swapaxes(U, -1, -2)))
     d = np.where(d == 0, 1.0, d)

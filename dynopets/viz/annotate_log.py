@@ -110,7 +110,8 @@ def write_diagnostics(
             if not want_img:
                 return video, None, None, None
             # the archetypes' arrow conversion happens here, off the logging thread
-            seg = rr.SegmentationImage(s.mask(i).astype(np.uint8))
+            mask = s.mask(i)
+            seg = None if mask is None else rr.SegmentationImage(mask.astype(np.uint8))
             return video, jpeg, seg, _depth_archetype(s, i)
 
         # two threads decode, draw and encode (OpenCV and Pillow release the GIL) while this one logs and
@@ -185,8 +186,9 @@ def _depth_archetype(s: Session, i: int):
 
 
 def _log_images(rec, s: Session, i: int, jpeg, seg, depth) -> None:
-    """Frame ``i``'s overlay, mask and depth (archetypes built by the worker threads)."""
+    """Frame ``i``'s overlay, mask (None: the session has none) and depth (archetypes built by the worker threads)."""
     set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
     rec.log("camera/rgb/overlay", jpeg)
-    rec.log("camera/rgb/mask", seg)
+    if seg is not None:
+        rec.log("camera/rgb/mask", seg)
     rec.log("depth", depth)
