@@ -1,11 +1,16 @@
 """One pool of worker processes per process, shared by the stages that fan work out.
 
-Spawning a worker and importing numpy, OpenCV, SciPy and the library in it costs about 1 s of
-CPU. The relative edges spawn their workers first; the depth anchors of the fusion, a few
-seconds later, reuse the same warm processes instead of spawning their own. Workers are
-started with ``spawn`` (the caller may run in a thread pool, e.g. Prefect's, and forking a
-threaded process is unsafe) and live until this process exits. A pool broken by a dead worker
-is replaced on the next request.
+Starting a worker and importing numpy, OpenCV, SciPy and the library in it costs about 0.7 s
+of CPU. The relative edges start the workers first; the depth anchors of the fusion, a few
+seconds later, reuse the same warm processes instead of starting their own. Workers live until
+this process exits. A pool broken by a dead worker is replaced on the next request.
+
+The workers come from a ``forkserver`` (the caller may run in a thread pool, e.g. Prefect's,
+and forking a threaded process is unsafe; the fork server is a fresh single-threaded
+interpreter). The fork server imports the workers' modules (:data:`PRELOAD`) once, and every
+worker is a fork of it, so those imports are paid once instead of once per worker (``spawn``
+imported them in each). Where ``forkserver`` does not exist (Windows, macOS before fork was
+safe), ``spawn`` is used.
 """
 
 from __future__ import annotations
@@ -17,6 +22,18 @@ from concurrent.futures import ProcessPoolExecutor
 
 _POOLS: dict[int, ProcessPoolExecutor] = {}
 _LOCK = threading.Lock()
+
+#: modules the fork server imports before forking workers: what the edge chunks and the depth anchors run
+PRELOAD = ["dynopets.relative.parallel", "dynopets.relative.build", "dynopets.session.loader", "dynopets.fusion.anchors"]
+
+
+def _context() -> mp.context.BaseContext:
+    """``forkserver`` preloading :data:`PRELOAD` where it exists, else ``spawn``."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)
+    return ctx
 
 
 def shared_pool(workers: int) -> ProcessPoolExecutor:
@@ -36,17 +53,27 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
         if pool is None or getattr(pool, "_broken", False):
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
-            pool = _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+            pool = _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
         return pool
 
 
 def shutdown_pools() -> None:
-    """Stop every shared pool's workers (also run at exit)."""
+    """Stop every shared pool's workers, then the fork server (also run at exit).
+
+    The fork server is waited for, so its CPU time and its workers' (which it reaped) count in
+    this process's ``RUSAGE_CHILDREN``, as spawned workers' did.
+    """
     with _LOCK:
         pools = list(_POOLS.values())
         _POOLS.clear()
     for pool in pools:
         pool.shutdown(wait=True, cancel_futures=True)
+    if pools:
+        from multiprocessing import forkserver
+
+        stop = getattr(getattr(forkserver, "_forkserver", None), "_stop", None)  # CPython's own (its tests use it)
+        if stop is not None:
+            stop()
 
 
 atexit.register(shutdown_pools)

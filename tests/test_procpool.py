@@ -1,0 +1,38 @@
+"""The process-wide worker pool: forked from a fork server that preloaded the workers' modules."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+
+import pytest
+
+from dynopets.io import procpool
+
+
+def _loaded(names: list[str]) -> tuple[int, list[str]]:
+    """In a worker: its pid and which of ``names`` were imported before this call ran."""
+    return os.getpid(), [n for n in names if n in sys.modules]
+
+
+@pytest.mark.skipif("forkserver" not in mp.get_all_start_methods(), reason="no fork server on this platform")
+def test_workers_come_preloaded_and_the_fork_server_is_waited_for():
+    procpool.shutdown_pools()
+    pool = procpool.shared_pool(2)
+    assert procpool.shared_pool(2) is pool  # one pool per size and process
+    pid, loaded = pool.submit(_loaded, procpool.PRELOAD).result()
+    assert pid != os.getpid()
+    assert loaded == procpool.PRELOAD  # imported by the fork server, not on demand by this call
+    from multiprocessing import forkserver
+
+    server = forkserver._forkserver._forkserver_pid
+    assert server is not None
+    procpool.shutdown_pools()
+    assert forkserver._forkserver._forkserver_pid is None  # stopped and reaped (its CPU counts as ours)
+    with pytest.raises(ChildProcessError):
+        os.waitpid(server, os.WNOHANG)
+    # a new request starts a new pool (and fork server)
+    pid2, _ = procpool.shared_pool(2).submit(_loaded, []).result()
+    assert pid2 != pid
+    procpool.shutdown_pools()
