@@ -160,9 +160,10 @@ def stage_task(name: str, version: str = "1", **task_kwargs: Any) -> Callable[[C
                 if (dest / COMPLETE).exists():
                     return dest
                 with atomic_dir(dest) as tmp:
-                    t0 = time.perf_counter()
+                    t0, u0 = time.perf_counter(), time.time()
                     fn(tmp, **inputs)
-                    (tmp / TIMING).write_text(json.dumps({"stage": name, "compute_s": time.perf_counter() - t0}) + "\n")
+                    (tmp / TIMING).write_text(json.dumps({"stage": name, "compute_s": time.perf_counter() - t0,
+                                                          "started": u0, "ended": time.time()}) + "\n")
                     (tmp / COMPLETE).write_text(key)
             return dest
 
