@@ -380,7 +380,8 @@ relative:
   skips: [2, 5, 10, 20]      # skip edges (i, i+k) besides the consecutive ones; 10 and 20 span the estimator's wander (docs/fusion.md)
   workers: 2                 # worker processes for the edges (row ranges; the result is identical)
   min_rows_per_worker: 100   # shorter sessions run in-process (process start-up ~2 s)
-  chunks_per_worker: 3       # row ranges per worker, taken in turn: evens out the load (the result is identical)
+  chunks_per_worker: 4       # row ranges per worker, taken in turn: evens out the load (the result is identical)
+  chunk_taper: 3.0           # the first range is 3x as long as the last: the short last ones even out the finish
   ransac_iters: 200
   ransac_inlier_m: 0.005
   ransac_min_side_m: 0.01

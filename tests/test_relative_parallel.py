@@ -20,6 +20,11 @@ def test_chunk_bounds_cover_rows_once():
         assert b[0][0] == 0 and b[-1][1] == n
         assert all(x[1] == y[0] for x, y in zip(b[:-1], b[1:]))
         assert all(hi > lo for lo, hi in b)
+    # equal lengths (to one row), or shrinking linearly from taper times the last one's length
+    assert {hi - lo for lo, hi in chunk_bounds(1000, 8)} == {125}
+    t = [hi - lo for lo, hi in chunk_bounds(1000, 8, taper=3.0)]
+    assert sum(t) == 1000 and all(a > b for a, b in zip(t[:-1], t[1:]))
+    assert abs(t[0] / t[-1] - 3.0) < 0.1
 
 
 @pytest.mark.slow
@@ -55,7 +60,8 @@ def test_parallel_edges_identical_to_sequential(tmp_path: Path):
     short = P.relative.model_copy(update={"skips": [2, 5]})
     assert len(parallel.chunk_bounds(40, max(2, min(2 * 3, 40 // (2 * 5))))) == 4
     one = build_edges(s, tr, short.model_copy(update={"workers": 1}), seed=seed)
-    many = build_edges(s, tr, short.model_copy(update={"workers": 2, "min_rows_per_worker": 5, "chunks_per_worker": 3}), seed=seed)
+    many = build_edges(s, tr, short.model_copy(update={"workers": 2, "min_rows_per_worker": 5, "chunks_per_worker": 3, "chunk_taper": 3.0}),
+                       seed=seed)
     a, b = one.edges, many.edges
     assert len(a.i) > 0 and np.array_equal(a.i, b.i) and np.array_equal(a.j, b.j)
     assert np.array_equal(a.Z, b.Z) and np.array_equal(a.info, b.info) and a.reason == b.reason

@@ -21,9 +21,16 @@ from dynopets.relative.solve import EdgeResult
 from dynopets.relative.tracks import Tracks
 
 
-def chunk_bounds(n_rows: int, workers: int) -> list[tuple[int, int]]:
-    """Contiguous ``[lo, hi)`` row ranges of near-equal length, shape ``workers`` (empty ones dropped)."""
-    cuts = np.linspace(0, n_rows, workers + 1).round().astype(int)
+def chunk_bounds(n_rows: int, chunks: int, taper: float = 1.0) -> list[tuple[int, int]]:
+    """Contiguous ``[lo, hi)`` row ranges covering ``n_rows`` rows once, at most ``chunks`` of them (empty ones dropped).
+
+    With ``taper == 1`` they are of near-equal length; with ``taper > 1`` their lengths shrink linearly,
+    the first being ``taper`` times as long as the last (guided scheduling: the pool takes them in
+    order, so the last ones, short, fill the end and the workers finish close together).
+    """
+    weights = np.linspace(float(taper), 1.0, chunks) if chunks > 1 else np.ones(1)
+    cuts = np.round(np.concatenate([[0.0], np.cumsum(weights)]) / weights.sum() * n_rows).astype(int)
+    cuts[-1] = n_rows
     return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
 
 
@@ -63,7 +70,7 @@ def parallel_edge_loop(
     # rejections), and two halves took 5.8 and 8.7 s on the 498-frame benchmark; each extra chunk observes
     # the max-skip rows before it once more
     reach = edge_steps(params)[-1]
-    bounds = chunk_bounds(n, max(workers, min(workers * params.chunks_per_worker, n // (2 * reach))))
+    bounds = chunk_bounds(n, max(workers, min(workers * params.chunks_per_worker, n // (2 * reach))), params.chunk_taper)
     # the process-wide pool (spawned workers, kept warm for the fusion's depth anchors)
     ex = shared_pool(workers)
     futs = [ex.submit(_chunk, str(root), None if frames is None else str(frames), tracks, params, base, extent, lo, hi) for lo, hi in bounds]
