@@ -116,7 +116,7 @@ check:
 
 view:
   every_nth_frame: 1
-  jpeg_quality: 85
+  jpeg_quality: 85  # RGB images that are not JPEG files are compressed to JPEG at this quality (JPEG files are logged as they are)
 
 cad:
   # units and cleaning (docs/cad.md)

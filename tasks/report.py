@@ -83,7 +83,7 @@ def box_size(model: Path) -> np.ndarray:
     return hi - lo
 
 
-@stage_task("diagnostics", version="7")
+@stage_task("diagnostics", version="8")
 def diagnostics_stage(out: Path, session: Path, raw: Path, refined: Path, edges: Path, fused: Path, model: Path,
                       flow: FlowParams, view: ViewParams, frames: Path | None = None) -> None:
     """``session.rrd`` (rerun) and ``overlay.mp4`` with every source's reprojected box.

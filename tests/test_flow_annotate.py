@@ -91,7 +91,8 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
 
     rows = rrd_summary(Path(dest) / "session.rrd")
     n = rep["n_frames"]
-    assert rows["/camera/rgb/overlay"] == rows["/depth"] == rows["/camera/rgb/mask"] == n
+    assert rows["/camera/rgb/image"] == rows["/depth"] == rows["/camera/rgb/mask"] == n
+    assert rows["/camera/rgb/boxes/fused"] == rows["/camera/rgb/boxes/raw"] == rows["/camera/rgb/axes/fused"] == n + 1
     assert 0 < rows["/camera/objects/gt"] <= n
     for src in ("raw", "refined", "rel", "fused"):  # a TUM row per frame with a pose
         tum = (Path(dest) / "trajectories" / f"{src}_T_o2c.tum").read_text().splitlines()

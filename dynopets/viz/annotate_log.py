@@ -3,6 +3,11 @@
 Shows RGB with the reprojected box and axes of every source (raw, refined, rel,
 fused, and ground truth where it exists), depth and mask, the 3D trajectories of
 all sources in the camera frame, residual time series and the flagged frames.
+
+In the recording the boxes and axes are line strips of their own (``camera/rgb/boxes/<source>``,
+``camera/rgb/axes/fused``) over the session's RGB (``camera/rgb/image``), so each source can be
+shown or hidden in the viewer; a JPEG frame goes in as the file's own bytes (no decoding or
+re-encoding). The MP4 has them drawn into the pixels (:func:`dynopets.viz.overlay.overlay_frame`).
 """
 
 from __future__ import annotations
@@ -16,9 +21,9 @@ from numpy.typing import NDArray
 
 from dynopets.session.loader import Session, as_session
 from dynopets.session.prefetch import prefetched
-from dynopets.viz.overlay import SOURCE_COLORS, overlay_frame
+from dynopets.viz.overlay import EDGES, SOURCE_COLORS, box_corners, overlay_frame
 from dynopets.geometry.quat import matrix_to_quat_xyzw
-from dynopets.viz.rr import open_recording, set_frame, trajectory
+from dynopets.viz.rr import open_recording, rgb_image, set_frame, trajectory
 
 
 def _progress(total: int, what: str, enabled: bool):
@@ -47,9 +52,10 @@ def write_diagnostics(
 ) -> None:
     """Write the rerun recording and/or the MP4 overlay in one pass over the frames.
 
-    Each frame is decoded and its overlay drawn once, on two worker threads; the MP4 encoder (an
-    ffmpeg child process) runs in parallel with the Python work. Poses, series and flags of all
-    frames go to rerun as columns (one message per entity). Both files appear atomically (written under a
+    For the MP4 each frame is decoded and its overlay drawn once, on two worker threads; the encoder
+    (an ffmpeg child process) runs in parallel with the Python work. Poses, boxes, series and flags of
+    all frames go to rerun as columns (one message per entity); its images are the session's JPEG
+    bytes (other formats: decoded and JPEG-encoded). Both files appear atomically (written under a
     temporary name, renamed at the end, removed on failure).
 
     Parameters
@@ -69,7 +75,7 @@ def write_diagnostics(
     every_nth : int
         Log the images of every n-th frame to rerun (poses and series always; the MP4 has all frames).
     jpeg_quality : int
-        Of the rerun overlay images.
+        Of the rerun images of sessions whose RGB is not JPEG.
     video_preset : str
         x264 preset of the MP4 (``ultrafast`` ... ``veryslow``).
     video_crf : int
@@ -93,22 +99,22 @@ def write_diagnostics(
     bar, task = _progress(s.n_frames, f"diagnostics {s.name}", progress)
     ok = False
     try:
-        if rec is not None:  # every per-frame pose, series value and flag in one columnar message per entity
+        if rec is not None:  # every per-frame pose, box, series value and flag in one columnar message per entity
             _log_columns(rec, s, sources, series, flags)
+            _log_boxes(rec, s, sources, box_size)
 
         def load(i: int) -> tuple:
-            """Frame ``i``'s overlay (drawn, and JPEG-encoded for rerun), mask and depth; on a worker thread."""
+            """Frame ``i``'s MP4 overlay (drawn, as I420), and its rerun image, mask and depth; on a worker thread."""
             want_img = rec is not None and i % every_nth == 0
-            video = jpeg = None
-            if writer is not None or want_img:
-                img = overlay_frame(s.rgb(i), {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
+            video = jpeg = rgb = None
+            if writer is not None:
+                rgb = s.rgb(i)
+                img = overlay_frame(rgb, {k: T[i] for k, T in sources.items()}, s.K_rgb, box_size,
                                     label=f"frame {int(s.frame_ids[i])} {flags[i]}")
-                if want_img:
-                    jpeg = rr.Image(img).compress(jpeg_quality=jpeg_quality)
-                if writer is not None:
-                    video = writer.prepare(img)  # I420 for the encoder
+                video = writer.prepare(img)  # I420 for the encoder
             if not want_img:
                 return video, None, None, None
+            jpeg = rgb_image(s, i, rgb, jpeg_quality)
             # the archetypes' arrow conversion happens here, off the logging thread
             mask = s.mask(i)
             seg = None if mask is None else rr.SegmentationImage(mask.astype(np.uint8))
@@ -141,12 +147,73 @@ def write_diagnostics(
                 Path(tmp).unlink()
 
 
+#: line widths of the boxes in the recording (UI points; the fused box and axes bolder, as in the MP4)
+_BOX_RADIUS, _FUSED_RADIUS = -0.75, -1.25
+_AXIS_COLORS = [(255, 0, 0), (0, 255, 0), (0, 0, 255)]
+
+
 def _log_static(rec, s: Session, sources: dict[str, NDArray[np.float64]]) -> None:
     rec.log("camera", rr.ViewCoordinates.RDF, static=True)
     sen = s.meta.sensor
     rec.log("camera/rgb", rr.Pinhole(image_from_camera=s.K_rgb, resolution=[sen.rgb.width, sen.rgb.height], image_plane_distance=0.1), static=True)
     for name, T in sources.items():
-        rec.log(f"camera/trajectories/{name}", trajectory(T, SOURCE_COLORS.get(name, (200, 200, 200))), static=True)
+        col = SOURCE_COLORS.get(name, (200, 200, 200))
+        rec.log(f"camera/trajectories/{name}", trajectory(T, col), static=True)
+        # the style of the per-frame strips (one color and width for all of them)
+        rec.log(f"camera/rgb/boxes/{name}", rr.LineStrips2D.from_fields(
+            colors=[col], radii=[_FUSED_RADIUS if name == "fused" else _BOX_RADIUS]), static=True)
+    if "fused" in sources:
+        rec.log("camera/rgb/axes/fused", rr.LineStrips2D.from_fields(colors=_AXIS_COLORS, radii=[_FUSED_RADIUS]), static=True)
+
+
+def box_strips(T_o2c: NDArray[np.float64], K: NDArray[np.float64], size: NDArray[np.float64],
+               axes: bool = False) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """The reprojected box (or axes) of every frame as 2-point line strips, for one rerun column.
+
+    The same projection as the MP4's :func:`dynopets.viz.overlay.draw_pose` (without its rounding
+    to whole pixels); a frame whose pose is not finite, or has a point behind the camera, has none.
+
+    Parameters
+    ----------
+    T_o2c : ndarray, shape (N, 4, 4)
+    K : ndarray, shape (3, 3)
+    size : ndarray, shape (3,)
+        Box edge lengths (m).
+    axes : bool
+        The object's x, y, z axes (half the largest edge long) instead of the 12 box edges.
+
+    Returns
+    -------
+    strips : ndarray, shape (S, 2, 2), float32
+        Pixel end points, frames in order.
+    counts : ndarray, shape (N,)
+        Strips per frame (12 or 3, or 0).
+    """
+    T = np.asarray(T_o2c, np.float64)
+    if axes:
+        L = float(np.max(size)) / 2
+        pts, pairs = np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], np.float64), [(0, 1), (0, 2), (0, 3)]
+    else:
+        pts, pairs = box_corners(size), EDGES
+    P = np.einsum("nij,mj->nmi", T[:, :3, :3], pts) + T[:, None, :3, 3]  # (N, M, 3) camera frame
+    with np.errstate(invalid="ignore", divide="ignore"):
+        uv = np.einsum("ij,nmj->nmi", K, P)[..., :2] / P[..., 2:3]
+        ok = np.isfinite(uv).all(axis=(1, 2)) & (P[..., 2] > 1e-6).all(axis=1)
+    idx = np.array(pairs)
+    strips = uv[ok][:, idx].reshape(-1, 2, 2).astype(np.float32)
+    return strips, np.where(ok, len(pairs), 0).astype(np.int64)
+
+
+def _log_boxes(rec, s: Session, sources: dict[str, NDArray[np.float64]], box_size: NDArray[np.float64]) -> None:
+    """Every source's box per frame (and the fused axes) as line strips over the RGB, one column each; a frame
+    without a pose has an empty list, so the viewer does not keep showing the previous frame's box there."""
+    rows = np.arange(s.n_frames)
+    for name, T in sources.items():
+        for entity, axes in ((f"camera/rgb/boxes/{name}", False), ("camera/rgb/axes/fused", True)):
+            if axes and name != "fused":
+                continue
+            strips, counts = box_strips(T, s.K_rgb, box_size, axes=axes)
+            rec.send_columns(entity, indexes=_time_columns(s, rows), columns=rr.LineStrips2D.columns(strips=strips).partition(counts))
 
 
 def _time_columns(s: Session, rows: NDArray[np.int64]) -> list:
@@ -186,9 +253,9 @@ def _depth_archetype(s: Session, i: int):
 
 
 def _log_images(rec, s: Session, i: int, jpeg, seg, depth) -> None:
-    """Frame ``i``'s overlay, mask (None: the session has none) and depth (archetypes built by the worker threads)."""
+    """Frame ``i``'s RGB, mask (None: the session has none) and depth (archetypes built by the worker threads)."""
     set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
-    rec.log("camera/rgb/overlay", jpeg)
+    rec.log("camera/rgb/image", jpeg)
     if seg is not None:
         rec.log("camera/rgb/mask", seg)
     rec.log("depth", depth)

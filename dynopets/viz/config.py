@@ -9,4 +9,4 @@ class ViewParams(Section):
     """Rerun diagnostics options."""
 
     every_nth_frame: int = Field(1, ge=1, description="log every n-th frame's images")
-    jpeg_quality: int = Field(85, ge=10, le=100, description="RGB images are logged JPEG-compressed")
+    jpeg_quality: int = Field(85, ge=10, le=100, description="RGB images that are not JPEG files are logged JPEG-compressed at this quality")

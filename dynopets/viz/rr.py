@@ -78,6 +78,18 @@ def box_lines(size: ArrayLike) -> np.ndarray:
     return np.array([[c[a], c[b]] for a, b in edges])
 
 
+_JPEG_SOI = b"\xff\xd8\xff"
+
+
+def rgb_image(s, i: int, rgb: np.ndarray | None, jpeg_quality: int):
+    """Frame ``i``'s RGB of session ``s`` for rerun: a JPEG file's own bytes (no decoding, no re-encoding), else
+    the decoded image (``rgb``, shape (H, W, 3), if the caller has it) compressed to JPEG at ``jpeg_quality``."""
+    blob = s.rgb_path(i).read_bytes()
+    if blob.startswith(_JPEG_SOI):
+        return rr.EncodedImage(contents=blob, media_type="image/jpeg")
+    return rr.Image(s.rgb(i) if rgb is None else rgb).compress(jpeg_quality=jpeg_quality)
+
+
 def rrd_summary(path: str | os.PathLike) -> dict[str, int]:
     """Entity paths of an ``.rrd`` file and their row counts (for tests and reports).
 

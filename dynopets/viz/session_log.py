@@ -11,7 +11,7 @@ import rerun as rr
 from dynopets.geometry.interp import interpolate_poses
 from dynopets.session.loader import Session
 from dynopets.viz.config import ViewParams
-from dynopets.viz.rr import open_recording, set_frame, trajectory, transform
+from dynopets.viz.rr import open_recording, rgb_image, set_frame, trajectory, transform
 
 GREEN, ORANGE, BLUE, GREY = (40, 200, 90), (255, 150, 30), (60, 120, 255), (150, 150, 150)
 
@@ -122,7 +122,7 @@ def log_session(root: str | os.PathLike, out: str | os.PathLike, params: ViewPar
                 rec.log("world/camera", transform(T_c2m[i]))
             if gt is not None:
                 rec.log("world/object", transform(gt.T_o2m[i]))
-            rec.log("world/camera/rgb/image", rr.Image(f.rgb).compress(jpeg_quality=params.jpeg_quality))
+            rec.log("world/camera/rgb/image", rgb_image(s, i, f.rgb, params.jpeg_quality))
             if f.mask is not None:
                 rec.log("world/camera/rgb/mask", rr.SegmentationImage(f.mask.astype(np.uint8)))
             rec.log("world/camera/depth_cam/depth/image", rr.DepthImage(f.depth, meter=1.0))
