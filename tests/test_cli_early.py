@@ -49,3 +49,31 @@ def test_annotate_exit_codes_and_messages_of_the_fast_exit(tmp_path):
     log = next((tmp_path / "cache").rglob("server.log"), None)
     if log is not None:  # the server was up: its CPU line is written by the stop handler, which ran before the exit
         assert "dynopets: server CPU" in log.read_text()
+
+
+def test_a_defective_frame_is_reported_once_without_prefect_tracebacks(tmp_path):
+    """A stage that fails on a user error (an unreadable frame) exits 2 with the one-line message; Prefect's
+    console does not repeat it with its tracebacks (its API handler still gets them)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from dynopets.config import load_params
+    from dynopets.sim.simulate import simulate_session
+
+    root = Path(__file__).resolve().parents[1]
+    sess = simulate_session(tmp_path / "s", load_params().sim.model_copy(update={"width": 160, "height": 120}), frames=6, seed=4,
+                            object_name="mug")
+    bad = sorted((sess / "rgb").iterdir())[3]
+    bad.write_bytes(bad.read_bytes()[:100])
+    doc = yaml.safe_load((root / "params.yaml").read_text())
+    doc["flow"]["cache_dir"] = str(tmp_path / "cache")
+    pf = tmp_path / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc, sort_keys=False))
+    r = subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(sess), "--params", str(pf), "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=600, cwd=root)
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert f"{bad.name}: frame 3: RGB image unreadable" in r.stderr, r.stderr[-3000:]
+    assert "Traceback" not in r.stderr and "Task run" not in r.stderr, r.stderr[-3000:]
+    assert r.stderr.count("RGB image unreadable") == 1
+    assert not (tmp_path / "out").exists()  # no partial artifact folder
