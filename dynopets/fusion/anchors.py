@@ -293,7 +293,7 @@ class DepthAnchors:
         number of workers (tested). The alignment is many small numpy operations that hold the
         GIL (two threads were no faster than one), so the frames go, interleaved in
         ``4 x workers`` chunks, to the process-wide pool (:mod:`dynopets.io.procpool`), whose
-        workers the relative edges have usually spawned already.
+        workers the relative edges have usually started already.
         """
         if self.p.workers <= 1 or len(frames) < 2 * self.p.workers:
             return [self.align(f, T, A) for f, T, A in zip(frames, T_o2c, T_o2c_alt)]
