@@ -19,6 +19,7 @@ from typing import Any
 
 from prefect import flow
 from prefect.futures import as_completed
+from prefect.logging.handlers import PrefectConsoleHandler
 from prefect.task_runners import ThreadPoolTaskRunner
 
 from dynopets.config import load_params, params_digest
@@ -242,6 +243,27 @@ def _warm_up() -> list:
     return [lambda m=m: importlib.import_module(m) for m in mods]
 
 
+class _RunErrors(logging.Filter):
+    """Passes every record but the ERROR ones of Prefect's flow- and task-run loggers."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not (record.levelno >= logging.ERROR and record.name.startswith(("prefect.flow_runs", "prefect.task_runs")))
+
+
+def quiet_run_errors_on_the_console() -> None:
+    """Drop the ERROR records of Prefect's flow- and task-run loggers from its console handler.
+
+    A failing stage made Prefect print the same exception three times with two full tracebacks (about
+    90 lines for one unreadable frame) before the command's own one-line ``error:`` message. The
+    command reports every error itself: a user error (``ValueError`` and friends) as that message,
+    anything else as the exception's traceback when it leaves the command. Prefect's API handler
+    is untouched, so a Prefect UI still shows the failed run with its traceback.
+    """
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, PrefectConsoleHandler) and not any(isinstance(f, _RunErrors) for f in handler.filters):
+            handler.addFilter(_RunErrors())
+
+
 def run_annotate(session: Path, out: Path | None = None, params_file: Path | None = None, calibration: Path | None = None,
                  calibration_session: Path | None = None) -> Path:
     """:func:`annotate_session` on a task runner of ``flow.task_threads`` threads (the CLI's entry point).
@@ -251,6 +273,7 @@ def run_annotate(session: Path, out: Path | None = None, params_file: Path | Non
     """
     from tasks import _server
 
+    quiet_run_errors_on_the_console()
     P = load_params(params_file)
     root = Path(session).resolve()
     _annotatable_meta(root)  # a session that cannot be read fails here, not in a flow run

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import logging
 import os
 from pathlib import Path
 from typing import Optional
@@ -34,29 +33,6 @@ def print_accuracy(report: dict) -> None:
     print("\n".join(accuracy_lines(report)))
 
 
-class _RunErrors(logging.Filter):
-    """Passes every record but the ERROR ones of Prefect's flow- and task-run loggers."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return not (record.levelno >= logging.ERROR and record.name.startswith(("prefect.flow_runs", "prefect.task_runs")))
-
-
-def quiet_run_errors_on_the_console() -> None:
-    """Drop the ERROR records of Prefect's flow- and task-run loggers from its console handler.
-
-    A failing stage made Prefect print the same exception three times with two full tracebacks (about
-    90 lines for one unreadable frame) before the command's own one-line ``error:`` message. The
-    command reports every error itself: a user error (``ValueError`` and friends) as that message,
-    anything else as the exception's traceback when it leaves the command. Prefect's API handler
-    is untouched, so a Prefect UI still shows the failed run with its traceback.
-    """
-    from prefect.logging.handlers import PrefectConsoleHandler
-
-    for handler in logging.getLogger().handlers:
-        if isinstance(handler, PrefectConsoleHandler) and not any(isinstance(f, _RunErrors) for f in handler.filters):
-            handler.addFilter(_RunErrors())
-
-
 def register(app: typer.Typer) -> None:
     """Add ``annotate`` to ``app``."""
 
@@ -77,7 +53,6 @@ def register(app: typer.Typer) -> None:
         _server.start_early()  # the local Prefect API boots on the other core while the pipeline imports
         from flows.annotate import run_annotate
 
-        quiet_run_errors_on_the_console()
         dest = run_annotate(session=session, out=out, params_file=params, calibration=calibration, calibration_session=calibration_session)
         report = json.loads((Path(dest) / "report.json").read_text())
         print_accuracy(report)
