@@ -71,7 +71,7 @@ def parallel_edge_loop(
     # the max-skip rows before it once more
     reach = edge_steps(params)[-1]
     bounds = chunk_bounds(n, max(workers, min(workers * params.chunks_per_worker, n // (2 * reach))), params.chunk_taper)
-    # the process-wide pool (spawned workers, kept warm for the fusion's depth anchors)
+    # the process-wide pool (workers forked from a fork server, kept warm for the fusion's depth anchors)
     ex = shared_pool(workers)
     futs = [ex.submit(_chunk, str(root), None if frames is None else str(frames), tracks, params, base, extent, lo, hi) for lo, hi in bounds]
     parts = [f.result() for f in futs]

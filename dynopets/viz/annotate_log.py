@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from dynopets.session.loader import Session, as_session
 from dynopets.session.prefetch import prefetched
-from dynopets.viz.overlay import EDGES, SOURCE_COLORS, box_corners, overlay_frame
+from dynopets.viz.overlay import AXIS_COLORS, AXIS_PAIRS, EDGES, SOURCE_COLORS, axis_points, box_corners, overlay_frame
 from dynopets.geometry.quat import matrix_to_quat_xyzw
 from dynopets.viz.rr import open_recording, rgb_image, set_frame, trajectory
 
@@ -149,7 +149,6 @@ def write_diagnostics(
 
 #: line widths of the boxes in the recording (UI points; the fused box and axes bolder, as in the MP4)
 _BOX_RADIUS, _FUSED_RADIUS = -0.75, -1.25
-_AXIS_COLORS = [(255, 0, 0), (0, 255, 0), (0, 0, 255)]
 
 
 def _log_static(rec, s: Session, sources: dict[str, NDArray[np.float64]]) -> None:
@@ -163,7 +162,7 @@ def _log_static(rec, s: Session, sources: dict[str, NDArray[np.float64]]) -> Non
         rec.log(f"camera/rgb/boxes/{name}", rr.LineStrips2D.from_fields(
             colors=[col], radii=[_FUSED_RADIUS if name == "fused" else _BOX_RADIUS]), static=True)
     if "fused" in sources:
-        rec.log("camera/rgb/axes/fused", rr.LineStrips2D.from_fields(colors=_AXIS_COLORS, radii=[_FUSED_RADIUS]), static=True)
+        rec.log("camera/rgb/axes/fused", rr.LineStrips2D.from_fields(colors=AXIS_COLORS, radii=[_FUSED_RADIUS]), static=True)
 
 
 def box_strips(T_o2c: NDArray[np.float64], K: NDArray[np.float64], size: NDArray[np.float64],
@@ -190,11 +189,7 @@ def box_strips(T_o2c: NDArray[np.float64], K: NDArray[np.float64], size: NDArray
         Strips per frame (12 or 3, or 0).
     """
     T = np.asarray(T_o2c, np.float64)
-    if axes:
-        L = float(np.max(size)) / 2
-        pts, pairs = np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], np.float64), [(0, 1), (0, 2), (0, 3)]
-    else:
-        pts, pairs = box_corners(size), EDGES
+    pts, pairs = (axis_points(size), AXIS_PAIRS) if axes else (box_corners(size), EDGES)
     P = np.einsum("nij,mj->nmi", T[:, :3, :3], pts) + T[:, None, :3, 3]  # (N, M, 3) camera frame
     with np.errstate(invalid="ignore", divide="ignore"):
         uv = np.einsum("ij,nmj->nmi", K, P)[..., :2] / P[..., 2:3]
@@ -207,13 +202,13 @@ def box_strips(T_o2c: NDArray[np.float64], K: NDArray[np.float64], size: NDArray
 def _log_boxes(rec, s: Session, sources: dict[str, NDArray[np.float64]], box_size: NDArray[np.float64]) -> None:
     """Every source's box per frame (and the fused axes) as line strips over the RGB, one column each; a frame
     without a pose has an empty list, so the viewer does not keep showing the previous frame's box there."""
-    rows = np.arange(s.n_frames)
-    for name, T in sources.items():
-        for entity, axes in ((f"camera/rgb/boxes/{name}", False), ("camera/rgb/axes/fused", True)):
-            if axes and name != "fused":
-                continue
-            strips, counts = box_strips(T, s.K_rgb, box_size, axes=axes)
-            rec.send_columns(entity, indexes=_time_columns(s, rows), columns=rr.LineStrips2D.columns(strips=strips).partition(counts))
+    index = _time_columns(s, np.arange(s.n_frames))
+    columns = [(f"camera/rgb/boxes/{name}", T, False) for name, T in sources.items()]
+    if "fused" in sources:
+        columns.append(("camera/rgb/axes/fused", sources["fused"], True))
+    for entity, T, axes in columns:
+        strips, counts = box_strips(T, s.K_rgb, box_size, axes=axes)
+        rec.send_columns(entity, indexes=index, columns=rr.LineStrips2D.columns(strips=strips).partition(counts))
 
 
 def _time_columns(s: Session, rows: NDArray[np.int64]) -> list:

@@ -13,6 +13,10 @@ from numpy.typing import NDArray
 _SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
 EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
+#: the object's x, y, z axes: segments from the origin (point 0) to points 1-3 of :func:`axis_points`, and their colors
+AXIS_PAIRS = [(0, 1), (0, 2), (0, 3)]
+AXIS_COLORS = [(255, 0, 0), (0, 255, 0), (0, 0, 255)]
+
 SOURCE_COLORS: dict[str, tuple[int, int, int]] = {
     "raw": (230, 60, 60),
     "refined": (255, 170, 0),
@@ -37,6 +41,12 @@ def box_corners(size: NDArray[np.float64], center: NDArray[np.float64] | None = 
     """
     c = np.zeros(3) if center is None else np.asarray(center, dtype=np.float64)
     return c + _SIGNS * np.asarray(size, dtype=np.float64) / 2
+
+
+def axis_points(size: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The origin and the tips of the x, y, z axes, half the box's largest edge long, shape (4, 3)."""
+    L = float(np.max(size)) / 2
+    return np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], dtype=np.float64)
 
 
 def project(points_o: NDArray[np.float64], T_o2c: NDArray[np.float64], K: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -87,12 +97,11 @@ def draw_pose(img: NDArray[np.uint8], T_o2c: NDArray[np.float64], K: NDArray[np.
     for a, b in EDGES:
         cv2.line(img, tuple(pts[a]), tuple(pts[b]), color, thickness, cv2.LINE_AA)
     if axes:
-        L = float(np.max(size)) / 2
-        ax = project(np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], dtype=np.float64), T_o2c, K)
+        ax = project(axis_points(size), T_o2c, K)
         if np.isfinite(ax).all():
-            o = tuple(np.round(ax[0]).astype(np.int32))
-            for k, c in zip((1, 2, 3), ((255, 0, 0), (0, 255, 0), (0, 0, 255))):
-                cv2.line(img, o, tuple(np.round(ax[k]).astype(np.int32)), c, thickness + 1, cv2.LINE_AA)
+            for (a, b), c in zip(AXIS_PAIRS, AXIS_COLORS):
+                cv2.line(img, tuple(np.round(ax[a]).astype(np.int32)), tuple(np.round(ax[b]).astype(np.int32)), c, thickness + 1,
+                         cv2.LINE_AA)
     return img
 
 

@@ -116,16 +116,16 @@ def log_session(root: str | os.PathLike, out: str | os.PathLike, params: ViewPar
         task = bar.add_task(f"logging {s.name}", total=len(iterator))
     try:
         for i in iterator:
-            f = s.frame(i)
-            set_frame(rec, f.index, f.t)
+            set_frame(rec, int(s.frame_ids[i]), float(s.timestamps[i]))
             if T_c2m is not None and np.isfinite(T_c2m[i]).all():
                 rec.log("world/camera", transform(T_c2m[i]))
             if gt is not None:
                 rec.log("world/object", transform(gt.T_o2m[i]))
-            rec.log("world/camera/rgb/image", rgb_image(s, i, f.rgb, params.jpeg_quality))
-            if f.mask is not None:
-                rec.log("world/camera/rgb/mask", rr.SegmentationImage(f.mask.astype(np.uint8)))
-            rec.log("world/camera/depth_cam/depth/image", rr.DepthImage(f.depth, meter=1.0))
+            rec.log("world/camera/rgb/image", rgb_image(s, i, None, params.jpeg_quality))  # a JPEG frame is not decoded
+            mask = s.mask(i)
+            if mask is not None:
+                rec.log("world/camera/rgb/mask", rr.SegmentationImage(mask.astype(np.uint8)))
+            rec.log("world/camera/depth_cam/depth/image", rr.DepthImage(s.depth(i), meter=1.0))
             if bar is not None:
                 bar.advance(task)
     finally:
