@@ -279,6 +279,52 @@ def test_correlated_errors_sandwich_information_is_honest_where_independent_is_n
             np.testing.assert_allclose(sandwich_information(m0, np.array([1.0, 0, 0, 0])), m0.A / m0.s2, rtol=1e-9)
 
 
+def test_correlation_moments_match_their_dense_definition():
+    """The per-edge sums of the correlation fit against the module docstring's formulas written out with
+    dense 3n x 3n matrices: ``E = (I - P) (R (x) I_3) (I - P)``, ``P = Jw (Jw^T Jw)^-1 Jw^T``, its 3x3 block
+    traces summed per pair-distance bin, the observed ``u_k . u_l`` likewise, and the sandwich's ``Bm``."""
+    from dynopets.relative.correlation import correlation_moments
+
+    rng = np.random.default_rng(21)
+    n = 40
+    p = _object_points(rng, n, radius=0.04)
+    q0 = p @ M_TRUE[:3, :3].T + M_TRUE[:3, 3]
+    Sp, Sq = _cov(p), _cov(q0)
+    q = _noisy(rng, q0, Sq)
+    uv = q0[:, :2] / q0[:, 2:] * 500.0
+    w = rng.uniform(0.3, 1.0, n)
+    lengths, edges = [3.0, 12.0, 40.0], np.array([0.0, 3, 6, 10, 15, 22, 32, 48, 72])
+    M = se3_exp(np.array([1e-3, -2e-3, 5e-4, 1e-4, 2e-4, -1e-4])) @ M_TRUE
+    Lam = point_information(M[:3, :3], Sp, Sq)
+    s2 = 1.7
+    m = correlation_moments(M, p, q, Lam, w, s2, uv, lengths, edges, 300, rng)
+
+    L = np.linalg.cholesky(Lam)
+    J = residual_jacobian(M, p)
+    r = p @ M[:3, :3].T + M[:3, 3] - q
+    u = np.stack([L[k].T @ r[k] for k in range(n)]) / np.sqrt(s2)
+    Jw = np.concatenate([np.sqrt(w[k]) * L[k].T @ J[k] for k in range(n)])  # (3n, 6)
+    P = Jw @ np.linalg.inv(Jw.T @ Jw) @ Jw.T
+    I = np.eye(3 * n)
+    d = np.linalg.norm(uv[:, None] - uv[None], axis=-1)
+    iu = np.triu_indices(n, 1)
+    b = np.digitize(d[iu], edges) - 1
+    for k, R in enumerate([np.eye(n)] + [np.exp(-d / ell) for ell in lengths]):
+        E = (I - P) @ np.kron(R, np.eye(3)) @ (I - P)
+        T = np.trace(E.reshape(n, 3, n, 3), axis1=1, axis2=3) / 3.0
+        assert m.pred[0, k] == pytest.approx(np.trace(T), rel=1e-10)
+        np.testing.assert_allclose(m.pred[1:, k], [T[iu][b == j].sum() for j in range(len(edges))], rtol=1e-9, atol=1e-12)
+    assert m.obs[0] == pytest.approx((u**2).sum() / 3.0, rel=1e-12)
+    uu = u @ u.T / 3.0
+    np.testing.assert_allclose(m.obs[1:], [uu[iu][b == j].sum() for j in range(len(edges))], rtol=1e-9, atol=1e-12)
+    U = np.stack([w[k] * J[k].T @ L[k] for k in range(n)])  # (n, 6, 3)
+    np.testing.assert_allclose(m.Bm[0], sum(U[k] @ U[k].T for k in range(n)), rtol=1e-12)
+    for j, ell in enumerate(lengths):
+        Bj = sum(np.exp(-d[k, l] / ell) * U[k] @ U[l].T for k in range(n) for l in range(n) if k != l)
+        np.testing.assert_allclose(m.Bm[1 + j], Bj, rtol=1e-9, atol=1e-12 * np.abs(Bj).max())
+    np.testing.assert_allclose(m.A, Jw.T @ Jw, rtol=1e-10)
+
+
 def test_edge_angle_matches_the_rotation_log():
     """The motion test's single-matrix angle agrees with rot_angle_deg (the quaternion log) from 0 to 180 deg."""
     from dynopets.geometry.se3 import rot_angle_deg

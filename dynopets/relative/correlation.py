@@ -111,47 +111,50 @@ def correlation_moments(
     JtL = np.matmul(J.transpose(0, 2, 1), L)  # (n, 6, 3) = J_k^T L_k
     U = w[:, None, None] * JtL
     D = cdist(uv, uv)
+    ells = np.asarray(lengths_px, np.float64)
+    Rs = np.exp(-D[None] / ells[:, None, None])  # (M, n, n): correlation bases R_m(k, l), diagonal 1
     Uf = U.transpose(1, 0, 2).reshape(6, 3 * n)
-    Bm = [Uf @ Uf.T]
-    Ua = np.ascontiguousarray(U.transpose(2, 1, 0))  # (3, 6, n): U[:, :, a].T per axis a
-    Rs = [np.exp(-D / ell) for ell in lengths_px]  # correlation bases R_m(k, l), diagonal 1
-    for R in Rs:
-        UR = (Ua.reshape(18, n) @ R).reshape(3, 6, n)  # the diagonal (k = l) is taken out below
-        Bm.append(sum(UR[a] @ Ua[a].T for a in range(3)) - Bm[0])
+    B0 = Uf @ Uf.T
+    Ua = np.ascontiguousarray(U.transpose(2, 1, 0))  # (3, 6, n)
+    UR = (Ua.reshape(18, n) @ Rs).reshape(len(ells), 3, 6, n)
+    Bm = np.concatenate([B0[None], (UR @ Ua.transpose(0, 2, 1)).sum(axis=1) - B0])  # k = l taken out
     # absorption-aware prediction (on a subsample when n is large): with the whitened Jacobian
     # Jw (3m x 6), H = Jw G^-1, G = Jw^T Jw, the residual covariance under K = R (x) I_3 is
-    # (I - P) K (I - P), P = H Jw^T; only its 3x3 block traces are needed, all O(m^2).
+    # (I - P) K (I - P), P = H Jw^T; only its 3x3 block traces are needed, all O(m^2)
     sub = np.arange(n) if n <= max_points else np.sort(rng.choice(n, max_points, replace=False))
     m = len(sub)
-    Jw3 = np.sqrt(w[sub])[:, None, None] * JtL[sub].transpose(0, 2, 1)  # (m, 3, 6) = L^T J
+    Jw3 = np.sqrt(w[sub])[:, None, None] * JtL[sub].transpose(0, 2, 1)  # (m, 3, 6)
+    Jf = Jw3.reshape(m, 18)
     G = Jw3.reshape(-1, 6).T @ Jw3.reshape(-1, 6)
     try:
         H3 = Jw3 @ np.linalg.inv(G)
     except np.linalg.LinAlgError:
         H3 = np.zeros_like(Jw3)
+    Hf = H3.reshape(m, 18)
     full = m == n
     Ds = D if full else D[np.ix_(sub, sub)]
-    iu = np.triu_indices(m, 1)
-    b = _bins(Ds[iu], bin_edges_px)
     nb = len(bin_edges_px)
+    K = np.concatenate([np.eye(m)[None], Rs if full else np.exp(-Ds[None] / ells[:, None, None])])  # (nk, m, m)
+    nk = len(K)
+    S = Jf.T @ K  # (nk, 18, m): J_a^T R stacked over a
+    HS = Hf @ S  # sum_a H_a J_a^T R
+    Y = (S.reshape(nk, 3, 6, m) @ Jw3.transpose(1, 0, 2)).sum(axis=1)  # (nk, 6, 6) = sum_a J_a^T R J_a
+    HYH = (H3[None] @ Y[:, None]).reshape(nk, m, 18) @ Hf.T  # sum_a H_a Y H_a^T
     us = u[sub]
-    obs = np.zeros(nb + 1)
-    obs[0] = (us**2).sum() / 3.0
-    obs[1:] = np.bincount(b, weights=(us[iu[0]] * us[iu[1]]).sum(axis=1) / 3.0, minlength=nb)
-    pred = np.zeros((nb + 1, len(lengths_px) + 1))
-    Ja = [np.ascontiguousarray(Jw3[:, a, :]) for a in range(3)]  # (m, 6) per axis a
-    Ha = [np.ascontiguousarray(H3[:, a, :]) for a in range(3)]
-    for k, R in enumerate([np.eye(m)] + (Rs if full else [np.exp(-Ds / ell) for ell in lengths_px])):
-        # per axis a (K = R (x) I_3): S_a = Jw_a^T R (6, m); HS = sum_a H_a S_a; Y = sum_a S_a Jw_a;
-        # HYH = sum_a H_a Y H_a^T; all matrix products (BLAS)
-        S = [J_.T @ R for J_ in Ja]
-        HS = sum(H_ @ S_ for H_, S_ in zip(Ha, S))
-        Y = sum(S_ @ J_ for S_, J_ in zip(S, Ja))
-        HYH = sum((H_ @ Y) @ H_.T for H_ in Ha)
-        T = R - (HS + HS.T - HYH) / 3.0
-        pred[0, k] = np.trace(T)
-        pred[1:, k] = np.bincount(b, weights=T[iu], minlength=nb)
-    return CorrelationMoments(A=A, s2=float(s2), Bm=np.array(Bm), obs=obs, pred=pred)
+    # the residual covariance's block traces are T = K - (HS + HS^T - HYH) / 3 per basis; only their
+    # trace and pair-bin sums are needed, and those are linear with the bin of (k, l) that of (l, k): so
+    # HS + HS^T sums as 2 HS, and the sum over pairs k < l is half that over the whole matrix without
+    # its diagonal (d = 0: bin 0). One bincount for the observed u u^T and every basis.
+    X = np.concatenate([(us @ us.T)[None], K - (2.0 * HS - HYH) / 3.0])  # obs, then pred per basis
+    b = _bins(Ds.reshape(-1), bin_edges_px)
+    sums = np.bincount((b[None] + nb * np.arange(nk + 1)[:, None]).reshape(-1), weights=X.reshape(-1),
+                       minlength=nb * (nk + 1)).reshape(nk + 1, nb)
+    diag = np.trace(X, axis1=1, axis2=2)
+    sums[:, 0] -= diag
+    tab = np.concatenate([diag[:, None], 0.5 * sums], axis=1)  # (nk + 1, nb + 1)
+    obs = tab[0] / 3.0
+    pred = tab[1:].T
+    return CorrelationMoments(A=A, s2=float(s2), Bm=Bm, obs=obs, pred=pred)
 
 
 def fit_theta(moments: list[CorrelationMoments]) -> NDArray:
