@@ -382,7 +382,9 @@ relative:
   min_rows_per_worker: 100   # shorter sessions run in-process (process start-up ~2 s)
   chunks_per_worker: 4       # row ranges per worker, taken in turn: evens out the load (the result is identical)
   chunk_taper: 3.0           # the first range is 3x as long as the last: the short last ones even out the finish
-  ransac_iters: 200
+  ransac_iters: 200          # samples drawn per edge: the most hypotheses scored
+  ransac_min_iters: 50       # scored before the first early-stop test, and per block after it
+  ransac_confidence: 0.9999  # stop once an all-inlier sample was drawn with this probability (1 = score all 200)
   ransac_inlier_m: 0.005
   ransac_min_side_m: 0.01
   min_inliers: 15

@@ -80,6 +80,47 @@ def test_ransac_recovers_motion_with_40_percent_outliers_and_is_reproducible():
     assert np.array_equal(R, R2) and np.array_equal(inl, inl2)
 
 
+def test_ransac_trials_needed_is_the_textbook_count_and_holds_its_confidence():
+    """N = log(1 - p) / log(1 - eps^3) (Hartley & Zisserman sec. 4.7.1: eps 0.5, p 0.99 -> 35 samples), and
+    drawing N samples leaves an all-inlier one undrawn with probability 1 - p (Monte Carlo)."""
+    from dynopets.relative.registration import ransac_trials_needed
+
+    assert np.ceil(ransac_trials_needed(0.5, 0.99)) == 35
+    assert ransac_trials_needed(0.5, 1.0) == np.inf and ransac_trials_needed(0.0, 0.9) == np.inf
+    assert ransac_trials_needed(1.0, 0.9999) == 1.0
+    rng = np.random.default_rng(5)
+    eps, conf = 0.6, 0.95
+    N = int(np.ceil(ransac_trials_needed(eps, conf)))
+    miss = (rng.random((20000, N, 3)) >= eps).any(axis=2).all(axis=1).mean()  # no sample all inliers
+    assert miss <= 1 - conf + 0.006 and miss > 0.5 * (1 - conf), miss
+
+
+def test_ransac_early_stop_scores_fewer_hypotheses_with_the_same_answer_and_random_stream(monkeypatch):
+    """Clean points: the search stops after the first block, finds the same inliers as scoring all 200,
+    leaves the generator where the full search does, and scoring in blocks without a stop is bit-identical."""
+    import dynopets.relative.registration as reg
+
+    rng = np.random.default_rng(8)
+    p = _object_points(rng, 150)
+    q = p @ M_TRUE[:3, :3].T + M_TRUE[:3, 3] + rng.normal(scale=0.0005, size=p.shape)
+    out = rng.random(150) < 0.15
+    q[out] += rng.normal(scale=0.05, size=(out.sum(), 3))
+    scored = []
+    kabsch_ = reg.kabsch
+    monkeypatch.setattr(reg, "kabsch", lambda a, b, w=None: (scored.append(a.shape[0] if a.ndim == 3 else 0), kabsch_(a, b, w))[1])
+    runs = {}
+    for name, kw in {"all": {}, "blocks": dict(min_iters=25, confidence=1.0), "stop": dict(min_iters=25, confidence=0.9999)}.items():
+        g = np.random.default_rng(7)
+        scored.clear()
+        runs[name] = (*ransac_rigid(p, q, g, 200, 0.004, 0.01, **kw), sum(scored), g.random())
+    R, t, inl, n_all, nxt = runs["all"]
+    assert n_all > 150 and runs["blocks"][3] == n_all and runs["stop"][3] == 25
+    assert np.array_equal(runs["blocks"][0], R) and np.array_equal(runs["blocks"][2], inl)
+    assert np.array_equal(runs["stop"][2], inl) and np.abs(runs["stop"][0] - R).max() < 1e-9
+    assert runs["stop"][4] == nxt == runs["blocks"][4]  # the caller's next draw does not depend on the stop
+    assert inl[~out].mean() > 0.98 and inl[out].mean() < 0.05
+
+
 def test_ransac_reports_degenerate_collinear_points():
     p = np.zeros((30, 3))
     p[:, 0] = np.linspace(0, 0.1, 30)

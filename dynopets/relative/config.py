@@ -87,7 +87,10 @@ class RelativeParams(Section):
     min_rows_per_worker: int = Field(100, ge=1, description="sessions shorter than workers x this run in-process")
     chunks_per_worker: int = Field(3, ge=1, description="row ranges per worker process, taken in turn (evens out the load)")
     chunk_taper: float = Field(1.0, ge=1.0, description="the first row range is this many times as long as the last (shrinking linearly)")
-    ransac_iters: int = Field(200, ge=1, description="3-point RANSAC hypotheses per edge")
+    ransac_iters: int = Field(200, ge=1, description="3-point RANSAC samples drawn per edge (the most hypotheses scored)")
+    ransac_min_iters: int = Field(50, ge=1, description="RANSAC hypotheses scored before the first early-stop test, and per block after it")
+    ransac_confidence: float = Field(
+        0.9999, gt=0, le=1, description="RANSAC stops once an all-inlier sample was drawn with this probability (1 = score all ransac_iters)")
     ransac_inlier_m: float = Field(0.005, gt=0, description="RANSAC inlier threshold on |R p + t - q| (m)")
     ransac_min_side_m: float = Field(0.01, gt=0, description="a 3-point sample needs all sides and its height above this (m)")
     min_inliers: int = Field(15, ge=3, description="reject an edge with fewer inliers")

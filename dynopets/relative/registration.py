@@ -79,23 +79,37 @@ def ransac_rigid(
     iters: int,
     thresh: float,
     min_side: float,
+    min_iters: int | None = None,
+    confidence: float = 1.0,
 ) -> tuple[NDArray, NDArray, NDArray[np.bool_]]:
-    """3-point RANSAC (MSAC scoring) for a rigid transform, hypotheses scored in one vectorised pass.
+    """3-point RANSAC (MSAC scoring) for a rigid transform, hypotheses scored in vectorised blocks.
 
     Samples are drawn with replacement and degenerate ones discarded: all three sides and the smallest
     triangle height must exceed ``min_side``. The winner (lowest truncated squared residual sum,
     Torr & Zisserman 2000) is refitted on its inliers twice (Kabsch).
+
+    With ``confidence < 1`` the search stops early (Fischler & Bolles 1981; Hartley & Zisserman,
+    *Multiple View Geometry*, 2nd ed., sec. 4.7.1): after the first ``min_iters`` non-degenerate
+    hypotheses, and then after each further block of ``min_iters``, it stops once it has scored
+    ``N = log(1 - confidence) / log(1 - eps^3)`` of them, ``eps`` being the inlier ratio of the best
+    hypothesis so far: the probability that none of them was drawn from inliers only is then below
+    ``1 - confidence``. All ``iters`` samples are drawn up front, so the random stream (and the
+    caller's later draws) do not depend on where it stops, and ``confidence = 1`` scores every one.
 
     Parameters
     ----------
     p, q : ndarray, shape (n, 3)
     rng : numpy Generator
     iters : int
-        Number of hypotheses.
+        Number of samples drawn (the most hypotheses scored).
     thresh : float
         Inlier threshold on ``|R p + t - q|`` (metres).
     min_side : float
         Degeneracy threshold (metres).
+    min_iters : int, optional
+        Hypotheses scored before the first stopping test, and per block after it (default: ``iters``).
+    confidence : float
+        In (0, 1]; 1 = no early stop.
 
     Returns
     -------
@@ -114,18 +128,36 @@ def ransac_rigid(
     if not ok.any():
         return np.eye(3), np.zeros(3), np.zeros(n, bool)
     idx = idx[ok]
-    Rh, th = kabsch(p[idx], q[idx])
-    r = _residual_norms(Rh, th, p, q)
-    cost = np.minimum(r, thresh) ** 2
-    best = int(np.argmin(cost.sum(axis=1)))
-    inl = r[best] < thresh
-    R, t = Rh[best], th[best]
+    block = len(idx) if min_iters is None else max(int(min_iters), 1)
+    best_cost, start = np.inf, 0
+    while start < len(idx):
+        stop = min(start + block, len(idx))
+        Rh, th = kabsch(p[idx[start:stop]], q[idx[start:stop]])
+        r = _residual_norms(Rh, th, p, q)
+        cost = (np.minimum(r, thresh) ** 2).sum(axis=1)
+        j = int(np.argmin(cost))
+        if cost[j] < best_cost:  # strictly lower: the first of equal costs wins, as one argmin over all would
+            best_cost, R, t, inl = cost[j], Rh[j], th[j], r[j] < thresh
+        start = stop
+        if confidence < 1.0 and start >= ransac_trials_needed(float(inl.mean()), confidence):
+            break
     for _ in range(2):
         if inl.sum() < 3:
             break
         R, t = kabsch(p[inl], q[inl])
         inl = np.linalg.norm(p @ R.T + t - q, axis=1) < thresh
     return R, t, inl
+
+
+def ransac_trials_needed(inlier_ratio: float, confidence: float, sample_size: int = 3) -> float:
+    """Hypotheses after which an all-inlier sample has been drawn with probability ``confidence``,
+    ``log(1 - confidence) / log(1 - eps^s)`` (inf when ``eps = 0`` or ``confidence = 1``; 1 when ``eps = 1``)."""
+    good = inlier_ratio**sample_size
+    if confidence >= 1.0 or good <= 0.0:
+        return np.inf
+    if good >= 1.0:
+        return 1.0
+    return float(np.log1p(-confidence) / np.log1p(-good))
 
 
 @dataclass

@@ -126,7 +126,8 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
     if n < need:
         return _reject(f"few_common: {n} tracks with depth in both frames < {need}", ids)
     p, q, Sp, Sq = a.X[ia], b.X[ib], a.S[ia], b.S[ib]
-    R, t, inl = ransac_rigid(p, q, rng, params.ransac_iters, params.ransac_inlier_m, params.ransac_min_side_m)
+    R, t, inl = ransac_rigid(p, q, rng, params.ransac_iters, params.ransac_inlier_m, params.ransac_min_side_m,
+                             params.ransac_min_iters, params.ransac_confidence)
     if inl.sum() < 3:
         return _reject("degenerate: no non-degenerate 3-point sample with inliers", ids)
     if params.refine_iters > 0:
