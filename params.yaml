@@ -392,6 +392,7 @@ relative:
   long_min_inliers: 30        # ... and need this many inliers (at 320x240 14-19 % of the long edges under 30 were > 3 deg wrong)
   min_inlier_ratio: 0.5
   refine_iters: 10           # Mahalanobis Gauss-Newton iterations (0 = Kabsch only)
+  refine_step_tol: 1.0e-6    # ... stopping after a step under 1 urad / 1 um (the edges' noise is 0.1-1 mm)
   huber: true
   huber_k: 2.5
   inlier_chi2: 16.27         # chi2_3 at 0.999 on the scale-normalised Mahalanobis distance

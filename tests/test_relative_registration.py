@@ -214,6 +214,26 @@ def test_refine_minimises_the_mahalanobis_cost():
         assert cost(se3_exp(d) @ res.M) >= c0
 
 
+def test_refine_step_tolerance_of_the_pipeline_stops_within_it_of_the_minimum():
+    """relative.refine_step_tol (1e-6) against a tight 1e-12, from a start 1 deg / 3 mm off, with Huber weights
+    and outliers (the pipeline's case): the same inliers, M within the tolerance, the information within 1e-5
+    (a tolerance of 1e-4 leaves M 1.2e-6 off)."""
+    rng = np.random.default_rng(12)
+    p0 = _object_points(rng, 120)
+    S = _cov(p0)
+    p, q = _noisy(rng, p0, S), _noisy(rng, p0 @ M_TRUE[:3, :3].T + M_TRUE[:3, 3], S)
+    out = rng.random(120) < 0.1
+    q[out] += rng.normal(scale=0.02, size=(out.sum(), 3))
+    start = se3_exp(np.array([0.02, -0.01, 0.015, 0.002, -0.003, 0.001])) @ make_T(*kabsch(p[~out], q[~out]))
+    P = RelativeParams()
+    tight = refine(start, p, q, S, S, ~out, 50, P.huber_k, P.inlier_chi2, P.variance_floor, step_tol=1e-12)
+    loose = refine(start, p, q, S, S, ~out, 50, P.huber_k, P.inlier_chi2, P.variance_floor, step_tol=P.refine_step_tol)
+    assert P.refine_step_tol == 1e-6
+    assert np.array_equal(tight.inliers, loose.inliers)
+    assert np.abs(se3_log(inv_T(tight.M) @ loose.M)).max() < P.refine_step_tol
+    np.testing.assert_allclose(loose.info, tight.info, rtol=1e-5, atol=1e-5 * np.abs(tight.info).max())
+
+
 @pytest.mark.slow
 def test_information_matches_monte_carlo_spread():
     """Noise on both point sets, anisotropic; the covariance predicted by the information is the spread."""

@@ -98,6 +98,8 @@ class RelativeParams(Section):
     long_min_inliers: int = Field(30, ge=3, description="reject a long edge with fewer inliers")
     min_inlier_ratio: float = Field(0.5, ge=0, le=1, description="reject an edge with a lower inlier ratio")
     refine_iters: int = Field(10, ge=0, description="Gauss-Newton iterations of the Mahalanobis refinement (0 = Kabsch only)")
+    refine_step_tol: float = Field(
+        1e-6, gt=0, description="Gauss-Newton stops after a step whose largest component is below this (rad / m)")
     huber: bool = Field(True, description="Huber-reweight the refinement (IRLS)")
     huber_k: float = Field(2.5, gt=0, description="Huber threshold on the scale-normalised Mahalanobis distance")
     inlier_chi2: float = Field(16.27, gt=0, description="final inliers: normalised squared Mahalanobis distance below this (chi2_3, 0.999)")

@@ -199,6 +199,7 @@ def refine(
     huber_k: float | None,
     inlier_chi2: float,
     variance_floor: float,
+    step_tol: float = 1e-8,
 ) -> Refined:
     """Gauss-Newton on the Mahalanobis cost ``sum_k w_k r_k^T (R Sp_k R^T + Sq_k)^-1 r_k``.
 
@@ -221,6 +222,8 @@ def refine(
     huber_k : float or None
     inlier_chi2 : float
     variance_floor : float
+    step_tol : float
+        A round's iterations stop after a step whose largest component is below this (rad / m).
 
     Returns
     -------
@@ -262,7 +265,7 @@ def refine(
             except np.linalg.LinAlgError:
                 break
             M = se3_exp(-delta) @ M
-            if np.abs(delta).max() < 1e-8:
+            if np.abs(delta).max() < step_tol:
                 break
         Lam, y, r, d2 = residuals(M)
         if inl.sum() < 3:

@@ -133,7 +133,7 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
     if params.refine_iters > 0:
         res = refine(
             make_T(R, t), p, q, Sp, Sq, inl, params.refine_iters, params.huber_k if params.huber else None,
-            params.inlier_chi2, params.variance_floor,
+            params.inlier_chi2, params.variance_floor, params.refine_step_tol,
         )
         M, info, inl, rmse, s2 = res.M, res.info, res.inliers, res.rmse, res.s2
     else:  # Kabsch only: information with the same Jacobian and unit weights
