@@ -36,3 +36,20 @@ def test_workers_come_preloaded_and_the_fork_server_is_waited_for():
     pid2, _ = procpool.shared_pool(2).submit(_loaded, []).result()
     assert pid2 != pid
     procpool.shutdown_pools()
+
+
+def _blas_threads() -> list[int]:
+    """In a worker: the thread count of every BLAS / OpenMP library loaded there (numpy's OpenBLAS at least)."""
+    import numpy as np  # noqa: F401  (loads OpenBLAS)
+    from threadpoolctl import threadpool_info
+
+    return [int(d["num_threads"]) for d in threadpool_info()]
+
+
+def test_workers_run_one_blas_thread():
+    """One worker per core: BLAS threads inside the workers would only oversubscribe the cores (their
+    spinning took 19 % more CPU in the edge solve). On a machine of one core this cannot tell."""
+    procpool.shutdown_pools()
+    counts = procpool.shared_pool(2).submit(_blas_threads).result()
+    procpool.shutdown_pools()
+    assert counts and all(c == 1 for c in counts), counts

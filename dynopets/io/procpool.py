@@ -36,8 +36,21 @@ def _context() -> mp.context.BaseContext:
     return ctx
 
 
+def _one_blas_thread() -> None:
+    """Worker initializer: one BLAS / OpenMP thread per worker.
+
+    The pools run one worker per core, so BLAS threads inside a worker only oversubscribe the cores:
+    OpenBLAS's threads spin while they wait, and the edge solve's small products took 19 % more CPU
+    with them (11.7-11.9 against 9.4-9.9 s on the 498-frame benchmark).
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
 def shared_pool(workers: int) -> ProcessPoolExecutor:
-    """The process pool of ``workers`` workers of this process (created on first use).
+    """The process pool of ``workers`` workers of this process (created on first use), each limited to one
+    BLAS thread.
 
     Parameters
     ----------
@@ -53,7 +66,7 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
         if pool is None or getattr(pool, "_broken", False):
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
-            pool = _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
+            pool = _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_one_blas_thread)
         return pool
 
 

@@ -345,7 +345,10 @@ def build_edges(
                                                      frames=session.frames_dir)
         return finish_edges(results, rows, n_points, session.frame_ids, params, require_accepted)
     obs_fn = session_obs_fn(session, tracks, params, extent, depth_fn)
-    return build_edges_from_obs(obs_fn, session.frame_ids, session.timestamps, params, seed, progress, require_accepted)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1, user_api="blas"):  # as in the pool's workers: the same rounding either way
+        return build_edges_from_obs(obs_fn, session.frame_ids, session.timestamps, params, seed, progress, require_accepted)
 
 
 def track_depth_reach(params: RelativeParams) -> int:
