@@ -27,7 +27,7 @@ def tracks_stage(out: Path, session: Path, source: str, params: RelativeParams) 
     tr.save(out / "tracks.npz")
 
 
-@stage_task("edges", version="7")
+@stage_task("edges", version="8")
 def edges_stage(out: Path, session: Path, tracks: Path, params: RelativeParams, seed: int, frames: Path | None = None) -> None:
     """Relative edges ``edges.npz`` (RelativeEdges) with information matrices.
 

@@ -164,7 +164,8 @@ def test_long_edges_need_more_inliers():
     e = build_edges_from_obs(lambda r: obs[r], np.arange(12), np.arange(12) / 15.0, p).edges
     long_ = (e.j - e.i) >= 10
     assert long_.sum() == 2 and not e.accepted[long_].any()
-    assert all(str(r).startswith("few_inliers: ") and " < 30 " in str(r) for r in np.asarray(e.reason)[long_])
+    # 22 common tracks cannot give 30 inliers: not solved at all
+    assert all(str(r).startswith("few_common: 22 ") and str(r).endswith(" < 30") for r in np.asarray(e.reason)[long_])
     assert e.accepted[~long_].all()
     e2 = build_edges_from_obs(lambda r: obs[r], np.arange(12), np.arange(12) / 15.0,
                               p.model_copy(update={"long_min_inliers": 15})).edges

@@ -122,7 +122,9 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
     """
     ids, ia, ib = np.intersect1d(a.ids, b.ids, assume_unique=True, return_indices=True)
     n = len(ids)
-    need = max(params.min_inliers, 3)
+    # an edge cannot have more inliers than common tracks: one with fewer than its inlier minimum is not solved
+    min_k = params.long_min_inliers if b.row - a.row >= params.long_edge_frames else params.min_inliers
+    need = max(min_k, 3)
     if n < need:
         return _reject(f"few_common: {n} tracks with depth in both frames < {need}", ids)
     p, q, Sp, Sq = a.X[ia], b.X[ib], a.S[ia], b.S[ib]
@@ -142,7 +144,6 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
     resid = np.linalg.norm(p @ M[:3, :3].T + M[:3, 3] - q, axis=1)
     k = int(inl.sum())
     kw = dict(n_inliers=k, rmse=rmse, inliers=inl, residual=resid, s2=s2)
-    min_k = params.long_min_inliers if b.row - a.row >= params.long_edge_frames else params.min_inliers
     if k < min_k:
         return _reject(f"few_inliers: {k} < {min_k} (of {n} common tracks)", ids, M, **kw)
     ratio = k / n
