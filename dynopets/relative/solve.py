@@ -123,8 +123,9 @@ def solve_edge(a: FrameObs, b: FrameObs, dt: float, params: RelativeParams, rng:
     ids, ia, ib = np.intersect1d(a.ids, b.ids, assume_unique=True, return_indices=True)
     n = len(ids)
     # an edge cannot have more inliers than common tracks: one with fewer than its inlier minimum is not solved
+    # (every edge needs min_inliers common tracks, and a long one long_min_inliers inliers)
     min_k = params.long_min_inliers if b.row - a.row >= params.long_edge_frames else params.min_inliers
-    need = max(min_k, 3)
+    need = max(params.min_inliers, min_k, 3)
     if n < need:
         return _reject(f"few_common: {n} tracks with depth in both frames < {need}", ids)
     p, q, Sp, Sq = a.X[ia], b.X[ib], a.S[ia], b.S[ib]
