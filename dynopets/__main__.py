@@ -64,6 +64,18 @@ def _exit_now() -> None:
         os._exit(_EXIT["code"])
 
 
+def blas_threads_default(argv: list[str]) -> None:
+    """``annotate``: one OpenBLAS thread per process unless ``OPENBLAS_NUM_THREADS`` says otherwise.
+
+    Set before numpy is imported, so it holds for this process, the local server and the worker pool's
+    fork server and workers. The run's parallelism is its stage threads and worker processes, one per
+    core; OpenBLAS's own threads only oversubscribed the cores (their spinning: 0.5-1.2 s of a run's CPU
+    on the 498-frame benchmark, docs/flow.md).
+    """
+    if len(argv) >= 2 and argv[1] == "annotate":
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def main() -> None:
     """Console-script entry point."""
     fast_exit = len(sys.argv) >= 2 and sys.argv[1] == "annotate"
@@ -71,6 +83,7 @@ def main() -> None:
         import atexit
 
         atexit.register(_exit_now)
+    blas_threads_default(sys.argv)
     start_server_early(sys.argv)
     from dynopets.cli import main as cli_main
 

@@ -77,3 +77,19 @@ def test_a_defective_frame_is_reported_once_without_prefect_tracebacks(tmp_path)
     assert "Traceback" not in r.stderr and "Task run" not in r.stderr, r.stderr[-3000:]
     assert r.stderr.count("RGB image unreadable") == 1
     assert not (tmp_path / "out").exists()  # no partial artifact folder
+
+
+def test_annotate_defaults_to_one_openblas_thread_and_keeps_a_users_setting(monkeypatch):
+    """Set before numpy's import (dynopets/__main__.py), for annotate only, and never over the user's value."""
+    import os
+
+    from dynopets.__main__ import blas_threads_default
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    blas_threads_default(["dynopets", "check", "S"])
+    assert "OPENBLAS_NUM_THREADS" not in os.environ
+    blas_threads_default(["dynopets", "annotate", "S"])
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    blas_threads_default(["dynopets", "annotate", "S"])
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "2"
