@@ -99,6 +99,7 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
         assert rows[f"/camera/objects/{src}"] == len([ln for ln in tum if ln and not ln.startswith("#")]), src
     assert rows.get("/flags", 0) == rows.get("/series/flagged", 0)
     assert rows["/series/prior_residual_mm"] > 0
+    _rerun_verifies(Path(dest) / "session.rrd")
     before = _stage_dirs(cache)
     # change one fusion parameter: only fuse and diagnostics are recomputed
     p2 = _params_file(tmp_path, cache, reliable_information=2e5)
@@ -109,6 +110,15 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
     # and the unchanged parameters again: nothing new at all
     annotate_session(session=sim_session, params_file=p1)
     assert _stage_dirs(cache) == after
+
+
+def _rerun_verifies(rrd: Path) -> None:
+    """``rerun rrd verify`` (the SDK's own CLI) loads the file, its chunks and its manifest without error."""
+    exe = Path(sys.executable).parent / "rerun"
+    if not exe.exists():
+        pytest.skip("no rerun CLI next to this interpreter")
+    r = subprocess.run([str(exe), "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "without error" in (r.stdout + r.stderr), r.stdout + r.stderr
 
 
 def test_prebuild_of_a_defective_session_leaves_it_to_the_flow(sim_session, tmp_path):
