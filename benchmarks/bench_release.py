@@ -113,6 +113,7 @@ def main() -> None:
     P = yaml.safe_load((ROOT / "params.yaml").read_text())
     P["flow"]["write_video"] = bool(a.video)  # the overlay video is a diagnostic, not part of the release
     P["relative"]["workers"] = 1  # sessions are the parallel unit: no nested edge worker processes
+    P["fusion"]["anchors"]["workers"] = 1  # ... nor depth-anchor worker processes
     P["flow"]["task_threads"] = 1  # one core per session: 1 Dask worker really uses one core
 
     from flows.release import prefect_api
