@@ -127,6 +127,11 @@ def stage_key(name: str, version: str, inputs: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
+def store_tag(store: Path) -> str:
+    """Short digest of a store's absolute path, part of Prefect's cache key (not of the content key)."""
+    return hashlib.sha256(str(Path(store).resolve()).encode()).hexdigest()[:12]
+
+
 def stage_task(name: str, version: str = "1", **task_kwargs: Any) -> Callable[[Callable[..., None]], Any]:
     """Decorate ``fn(out: Path, **inputs) -> None`` into a cached Prefect task.
 
@@ -174,7 +179,9 @@ def stage_task(name: str, version: str = "1", **task_kwargs: Any) -> Callable[[C
             store = Path(parameters["store"])
             key = stage_key(name, version, _inputs(parameters))
             if (store / name / key / COMPLETE).exists():
-                return f"{name}-{key}"
+                # the cached result is a folder of this store: two stores that share Prefect's result storage
+                # (a release run's shared API) must not get each other's folders
+                return f"{name}-{key}-{store_tag(store)}"
             return f"{name}-{key}-pending-{uuid.uuid4().hex}"  # output missing: never reuse a stale record
 
         t = task(body, name=name, version=version, cache_key_fn=cache_key_fn, persist_result=True, **task_kwargs)

@@ -79,6 +79,23 @@ def test_content_keys_and_downstream_only(stages, tmp_path):
     assert _count(calls) == {"first": 2, "second": 4}
 
 
+def test_prefect_cache_key_names_the_store(stages, tmp_path):
+    """Prefect's cached result of a stage is a folder of one store, so its cache key names the store: two
+    stores holding the same stage (same content key) never share a record. They did, and a release
+    benchmark run whose Prefect result storage outlived an earlier run's store got that store's (deleted)
+    folders: "input of a pipeline stage does not exist"."""
+    _, first, _, _ = stages
+    src = tmp_path / "in.txt"
+    src.write_text("3")
+    a, b = tmp_path / "store_a", tmp_path / "store_b"
+    pa, pb = ({"store": st, "src": src, "params": _P(gain=4.0)} for st in (a, b))
+    fa, fb = first.fn(**pa), first.fn(**pb)  # the task's body without a task run (as the CLI's pre-build)
+    assert fa.name == fb.name and fa.parent.parent == a and fb.parent.parent == b
+    ka, kb = first.cache_key_fn(None, pa), first.cache_key_fn(None, pb)
+    assert ka != kb and "pending" not in ka + kb
+    assert first.cache_key_fn(None, dict(pa)) == ka  # stable for one store: re-runs are cached
+
+
 def test_concurrent_callers_build_a_stage_once(stages, tmp_path):
     """Two threads asking for the same stage folder (the flow's task while the CLI pre-builds it): one build."""
     import threading
