@@ -16,8 +16,8 @@ from this machine's migrated template database (tasks/_server.py) unless --fresh
 measures the very first run on a machine (no template: Prefect migrates its database).
 
 Each run is bracketed by a machine probe (a 10M-iteration Python loop in a fresh interpreter, printed
-before and after): this shared machine's speed drifts by up to 1.7x, so figures are comparable only at
-similar probes or alternated.
+before and after; with the share of CPU time the hypervisor took as steal during the run): this shared
+machine's speed drifts by up to 2.3x, so figures are comparable only alternated.
 
 Sessions are reused when present under --root. Without --with-mocap the flow has no calibration, so the
 clock sync / VO stage does not run.
@@ -48,6 +48,23 @@ def machine_probe_s() -> float:
     """
     code = "import time\nt = time.perf_counter()\nfor _ in range(10_000_000):\n    pass\nprint(time.perf_counter() - t)"
     return float(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout)
+
+
+def cpu_counters() -> list[int] | None:
+    """The machine's CPU time counters (``/proc/stat`` line ``cpu``: user ... steal, in ticks), or None off Linux."""
+    try:
+        with open("/proc/stat") as fh:
+            return [int(x) for x in fh.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+
+
+def steal_share(c0: list[int] | None, c1: list[int] | None) -> str:
+    """Share of the machine's CPU time the hypervisor took (steal) between two :func:`cpu_counters`."""
+    if c0 is None or c1 is None or sum(c1) <= sum(c0):
+        return "n/a"
+    d = [b - a for a, b in zip(c0, c1)]
+    return f"{100 * d[7] / sum(d):.1f} %"
 
 
 def main() -> None:
@@ -89,10 +106,12 @@ def main() -> None:
             env["DYNOPETS_PREFECT_TEMPLATE_DIR"] = str(work / "no-template")
         probe0 = machine_probe_s()
         ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        c0 = cpu_counters()
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(sess), "--out", str(work / "out"), "--params", str(pf), *extra],
                        check=True, env=env, stderr=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
+        c1 = cpu_counters()
         ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # every process of the run (server, workers, ffmpeg) was waited for
         cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
@@ -105,7 +124,8 @@ def main() -> None:
         print(f"\n== {mode}: {n} frames in {wall:.1f} s (whole process{split}) = {n / wall:.1f} frames/s; "
               f"flow alone {n / flow_s:.1f} frames/s; CPU {cpu:.1f} s (user + system, all processes); peak RSS of children so far {peak:.0f} MB; "
               f"load average {os.getloadavg()[0]:.2f} at the end; Prefect {'fresh (no template)' if a.fresh_prefect else 'template-seeded'}; "
-              f"machine probe (10M-iteration loop) {probe0:.2f} s before, {probe1:.2f} s after")
+              f"machine probe (10M-iteration loop) {probe0:.2f} s before, {probe1:.2f} s after; "
+              f"hypervisor steal {steal_share(c0, c1)} of the machine's CPU time during the run")
         for k, v in rep["timing"].items():
             if k != "total":
                 print(f"   {k:<12} compute {v['compute_s']} s, waited {v['wall_s']} s")
