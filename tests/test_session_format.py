@@ -46,6 +46,20 @@ def test_missing_frame(tiny_session):
     _expect(root, "000003.png", "frame 3", "missing or unreadable")
 
 
+@pytest.mark.parametrize("sub, read", [("rgb", "rgb"), ("depth", "depth_raw"), ("masks", "mask")])
+def test_missing_image_is_named_without_opencv_noise(tiny_session, capfd, sub, read):
+    """A missing frame file raises our error (file, frame, fix) and OpenCV prints nothing on stderr."""
+    root, _ = tiny_session
+    s = Session(root)
+    path = next(p for p in sorted((root / sub).iterdir()) if p.name.startswith("000002"))
+    path.unlink()
+    capfd.readouterr()
+    with pytest.raises(SessionError, match=r"000002\.png: frame 2: .*missing or unreadable"):
+        getattr(s, read)(2)
+    err = capfd.readouterr().err
+    assert "findDecoder" not in err and "WARN" not in err, err
+
+
 def test_corrupt_frame(tiny_session):
     root, _ = tiny_session
     (root / "depth" / "000002.png").write_bytes(b"\x89PNG garbage")

@@ -152,6 +152,12 @@ def as_session(session: str | os.PathLike | Session) -> Session:
     return session if isinstance(session, Session) else Session(session)
 
 
+def _imread(p: Path, flags: int) -> NDArray | None:
+    """``cv2.imread``, or None for a path that is not a file without asking OpenCV (which would print a
+    ``findDecoder`` warning on stderr before the caller's own error names the file and the fix)."""
+    return cv2.imread(str(p), flags) if p.is_file() else None
+
+
 class Session:
     """A capture session folder, read lazily.
 
@@ -242,7 +248,7 @@ class Session:
     def rgb(self, i: int) -> NDArray[np.uint8]:
         """RGB image of frame ``i`` (row ``i`` of ``frames.csv``), shape (H, W, 3), RGB order."""
         p = self.rgb_path(i)
-        img = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        img = _imread(p, cv2.IMREAD_COLOR)
         if img is None:
             raise self._rgb_error(i, "missing or unreadable")
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
@@ -272,7 +278,7 @@ class Session:
         if self._cache is not None:
             return self._cache.depth_raw(i)
         p = self.depth_path(i)
-        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        img = _imread(p, cv2.IMREAD_UNCHANGED)
         if img is None:
             raise SessionError(f"{p}: frame {int(self._index[i])}: depth image missing or unreadable; re-export the frame or drop it from {FRAMES_CSV}")
         if img.dtype != np.uint16 or img.ndim != 2:
@@ -290,7 +296,7 @@ class Session:
             return None
         if self._cache is not None and self._cache.has_masks:
             return self._cache.mask(i)
-        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        img = _imread(p, cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise SessionError(f"{p}: frame {int(self._index[i])}: mask missing or unreadable; re-import masks with `dynopets import-masks`")
         return img > 127
