@@ -206,13 +206,14 @@ def _check_files(s: Session, rep: CheckReport) -> None:
         p = s.scan_path
         assert p is not None
         if not p.exists():
-            rep.errors.append(f"{p}: raw scan listed in session.yaml (object.scan) is missing")
+            rep.errors.append(f"{p}: raw scan listed in session.yaml (object.scan) is missing; restore the file or fix object.scan")
         elif p.suffix.lower() not in (".obj", ".ply"):
             rep.errors.append(f"{p}: raw scan must be OBJ or PLY, got {p.suffix}")
     est = s.meta.estimates
     for name, rel in (("foundationpose", est.foundationpose), ("cotracker", est.cotracker)):
         if rel is not None and not (s.root / rel).exists():
-            rep.errors.append(f"{s.root / rel}: estimates.{name} listed in session.yaml but missing")
+            rep.errors.append(f"{s.root / rel}: estimates.{name} listed in session.yaml but missing; restore it, or remove "
+                              "the entry from session.yaml (annotate then uses the built-in one: flow.absolute_source / tracks_source auto)")
 
 
 def check_session(root: str | os.PathLike, params: CheckParams | None = None, progress: bool = False,
