@@ -211,8 +211,11 @@ def _launch() -> None:
     env = server_env(_server["db"])
     log = Path(os.environ["PREFECT_HOME"]) / "server.log"
     with open(log, "ab") as fh:
+        # its own session: a terminal's Ctrl-C goes to the foreground process group, and a server stopped by it
+        # would leave the flow, interrupted too, unable to record its run as crashed (a connection-refused
+        # traceback instead of the interrupt); it is stopped at exit, or when this process dies
         proc = subprocess.Popen(_COMMAND(port),
-                                env=env, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
+                                env=env, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True,
                                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
     _server.update(proc=proc, url=url, log=log, started=time.monotonic())
 

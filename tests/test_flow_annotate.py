@@ -179,3 +179,31 @@ def test_sigkill_then_rerun_is_byte_identical(sim_session, tmp_path):
     # the re-run cleared whatever the killed run had half-built
     assert not list((tmp_path / "c_kill" / "store").rglob("*.partial"))
     assert _digests(tmp_path / "killed") == _digests(tmp_path / "ref")
+
+
+def test_ctrl_c_stops_everything_and_says_how_to_resume(sim_session, tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) mid-run: exit 130 with one line that
+    names the store and how to resume, no artifact folder, and no server or worker process left behind."""
+    cache, out = tmp_path / "c_int", tmp_path / "interrupted"
+    env = dict(os.environ, DYNOPETS_CACHE_DIR=str(cache))
+    cmd = [sys.executable, "-m", "dynopets", "annotate", str(sim_session), "--out", str(out), "--params", str(_params_file(tmp_path, cache))]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.time() + 900
+    while time.time() < deadline and proc.poll() is None and not list((cache / "store" / "edges").glob("*/.complete")):
+        time.sleep(0.1)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    os.killpg(proc.pid, signal.SIGINT)
+    text = proc.communicate(timeout=120)[0].decode()
+    assert proc.returncode == 130, text[-3000:]
+    flat = " ".join(text.split())
+    assert "interrupted:" in flat and str((cache / "store").resolve()) in flat and "resumes" in flat, text[-3000:]
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text[-3000:]  # neither the flow's nor a worker's
+    assert not out.exists(), "an interrupted run must not leave an artifact folder"
+    for _ in range(50):  # the server and the workers were stopped before the process exited
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("processes of the interrupted run are still alive")

@@ -53,3 +53,37 @@ def test_workers_run_one_blas_thread():
     counts = procpool.shared_pool(2).submit(_blas_threads).result()
     procpool.shutdown_pools()
     assert counts and all(c == 1 for c in counts), counts
+
+
+def test_ctrl_c_does_not_reach_the_fork_server_or_its_workers():
+    """A terminal's Ctrl-C goes to the whole foreground group; the fork server (while it imports its
+    preload modules) and the workers must survive it, leaving the interrupt to the parent."""
+    import signal
+
+    import psutil
+
+    import threading
+    import time
+
+    procpool.shutdown_pools()
+    pool = procpool.shared_pool(1)
+    first: list = []
+    threading.Thread(target=lambda: first.append(pool.submit(int)), daemon=True).start()  # starts the fork server
+    servers: list = []
+    for _ in range(200):
+        servers = [c for c in psutil.Process().children() if "forkserver" in " ".join(c.cmdline())]
+        if servers:
+            break
+        time.sleep(0.01)
+    assert len(servers) == 1, servers
+    servers[0].send_signal(signal.SIGINT)  # during its preload imports (about 1 s)
+    try:
+        assert pool.submit(int).result(timeout=120) == 0
+        assert first and first[0].result(timeout=120) == 0
+        worker = next(iter(pool._processes.values()))
+        worker_proc = psutil.Process(worker.pid)
+        worker_proc.send_signal(signal.SIGINT)
+        assert pool.submit(abs, -3).result(timeout=120) == 3
+        assert worker_proc.is_running()
+    finally:
+        procpool.shutdown_pools()

@@ -53,7 +53,14 @@ def register(app: typer.Typer) -> None:
         _server.start_early()  # the local Prefect API boots on the other core while the pipeline imports
         from flows.annotate import run_annotate
 
-        dest = run_annotate(session=session, out=out, params_file=params, calibration=calibration, calibration_session=calibration_session)
+        try:
+            dest = run_annotate(session=session, out=out, params_file=params, calibration=calibration,
+                                calibration_session=calibration_session)
+        except KeyboardInterrupt:  # typer then exits with 130
+            console.print(f"[yellow]interrupted:[/] the stages still running finish first; they and the finished ones are kept in "
+                          f"{Path(p.flow.cache_dir).resolve() / 'store'}, and the same command resumes from them (the artifact "
+                          "folder is only ever written whole)", highlight=False)
+            raise
         report = json.loads((Path(dest) / "report.json").read_text())
         print_accuracy(report)
         for stage, notes in report.get("notes", {}).items():

@@ -36,15 +36,22 @@ def _context() -> mp.context.BaseContext:
     return ctx
 
 
-def _one_blas_thread() -> None:
-    """Worker initializer: one BLAS / OpenMP thread per worker.
+def _init_worker() -> None:
+    """Worker initializer: one BLAS / OpenMP thread per worker, and Ctrl-C left to the parent.
 
     The pools run one worker per core, so BLAS threads inside a worker only oversubscribe the cores:
     OpenBLAS's threads spin while they wait, and the edge solve's small products took 19 % more CPU
     with them (11.7-11.9 against 9.4-9.9 s on the 498-frame benchmark).
+
+    A terminal's Ctrl-C reaches every process of the foreground group. Workers ignore it (an idle one
+    would die with a traceback of its own); the parent's ``KeyboardInterrupt`` stops the pool
+    (:func:`shutdown_pools`, at exit).
     """
+    import signal
+
     from threadpoolctl import threadpool_limits
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     threadpool_limits(1)
 
 
@@ -66,8 +73,31 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
         if pool is None or getattr(pool, "_broken", False):
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
-            pool = _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_one_blas_thread)
+            ctx = _context()
+            if ctx.get_start_method() == "forkserver":
+                _start_forkserver_deaf_to_ctrl_c()
+            pool = _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
         return pool
+
+
+def _start_forkserver_deaf_to_ctrl_c() -> None:
+    """Start the fork server (if it is not running) with SIGINT blocked, so that it and every worker forked
+    from it never receive a terminal's Ctrl-C.
+
+    The fork server imports :data:`PRELOAD` before it ignores SIGINT itself; a Ctrl-C then killed it with a
+    ``KeyboardInterrupt`` traceback of an import. A blocked signal stays blocked across fork and exec.
+    """
+    import signal
+    from multiprocessing import forkserver, resource_tracker
+
+    # the fork server starts the resource tracker first, which blocks SIGINT for its own start and then
+    # unblocks it: start it before blocking, so that the fork server is spawned with SIGINT still blocked
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def shutdown_pools() -> None:
