@@ -30,7 +30,7 @@ from tasks.cad import cad_stage
 from tasks.calib import handeye_stage, sync_stage
 from tasks.fusion import fuse_stage
 from tasks.relative import edges_stage, tracks_stage
-from tasks.report import diagnostics_stage, export_artifacts
+from tasks.report import check_artifact_dest, diagnostics_stage, export_artifacts
 from tasks.session import check_stage
 
 log = logging.getLogger(__name__)
@@ -82,6 +82,7 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     first = first_stages(session, P, meta)
     store = first["check"]["store"]
     dest = Path(out) if out is not None else Path(P.flow.artifacts_dir) / meta.name
+    check_artifact_dest(dest)  # before any stage runs: the export replaces it as a whole
     t_start = time.perf_counter()
     since_process_start = _since_process_start()
     timing: dict[str, dict] = {}
@@ -276,7 +277,8 @@ def run_annotate(session: Path, out: Path | None = None, params_file: Path | Non
     quiet_run_errors_on_the_console()
     P = load_params(params_file)
     root = Path(session).resolve()
-    _annotatable_meta(root)  # a session that cannot be read fails here, not in a flow run
+    meta = _annotatable_meta(root)  # a session that cannot be read fails here, not in a flow run
+    check_artifact_dest(Path(out) if out is not None else Path(P.flow.artifacts_dir) / meta.name)  # and so does a bad --out
     _prebuild(root, P)
     _server.wait(while_waiting=_warm_up())
     fl = annotate_session.with_options(task_runner=ThreadPoolTaskRunner(max_workers=P.flow.task_threads))

@@ -126,6 +126,36 @@ def stage_notes(stages: dict[str, Path | None]) -> dict[str, list[str]]:
     return out
 
 
+def check_artifact_dest(dest: Path) -> None:
+    """Refuse an artifact folder that would replace something that is not an earlier annotation.
+
+    The export replaces ``dest`` as a whole. That is right for an earlier run's artifact folder (its
+    ``report.json`` has ``session``, ``n_frames`` and ``timing``) or an empty folder, and would delete
+    anything else (``--out .`` or ``--out ~/data``).
+
+    Raises
+    ------
+    ValueError
+        ``dest`` is a file, or a non-empty folder without an annotation's ``report.json``; the
+        message names it and the fix.
+    """
+    dest = Path(dest)
+    if not dest.exists() and not dest.is_symlink():
+        return
+    if not dest.is_dir():
+        raise ValueError(f"{dest}: the artifact folder (--out) exists and is not a folder; choose another --out")
+    if not any(dest.iterdir()):
+        return
+    try:
+        rep = json.loads((dest / "report.json").read_text())
+        if isinstance(rep, dict) and {"session", "n_frames", "timing"} <= rep.keys():
+            return
+    except (OSError, ValueError):
+        pass
+    raise ValueError(f"{dest}: the artifact folder (--out) is not empty and holds no earlier annotation (report.json); "
+                     "it would be replaced as a whole: choose an empty or new folder")
+
+
 def export_artifacts(dest: Path, session: Path, stages: dict[str, Path | None], timing: dict, params_digest: str) -> Path:
     """Assemble ``<artifacts>/<session>/`` atomically from the stage folders.
 
@@ -152,6 +182,7 @@ def export_artifacts(dest: Path, session: Path, stages: dict[str, Path | None], 
     d = load_sources(session, stages["raw"], stages["refined"], stages["edges"], stages["fused"])
     fid, t = d["frame_index"], d["t"]
     src_kind = json.loads((stages["raw"] / "absolute.json").read_text())["source"]
+    check_artifact_dest(dest)
     with atomic_dir(dest) as tmp:
         tr = tmp / "trajectories"
         tr.mkdir()

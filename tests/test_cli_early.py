@@ -93,3 +93,59 @@ def test_annotate_defaults_to_one_openblas_thread_and_keeps_a_users_setting(monk
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
     blas_threads_default(["dynopets", "annotate", "S"])
     assert os.environ["OPENBLAS_NUM_THREADS"] == "2"
+
+
+def test_artifact_folder_is_replaced_only_if_it_is_an_earlier_annotation(tmp_path):
+    """The export replaces --out as a whole: a missing or empty folder, or an earlier run's artifact folder,
+    is fine; a file, or a folder holding anything else, is refused before any stage runs."""
+    import json
+
+    import pytest
+
+    from tasks.report import check_artifact_dest
+
+    check_artifact_dest(tmp_path / "new")
+    (tmp_path / "empty").mkdir()
+    check_artifact_dest(tmp_path / "empty")
+    earlier = tmp_path / "earlier"
+    (earlier / "trajectories").mkdir(parents=True)
+    (earlier / "report.json").write_text(json.dumps({"session": "s", "n_frames": 3, "timing": {}}))
+    check_artifact_dest(earlier)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    (tmp_path / "file").write_text("x")
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "report.json").write_text(json.dumps({"title": "my own report"}))
+    for bad, what in ((mine, "not empty"), (tmp_path / "file", "not a folder"), (foreign, "not empty")):
+        with pytest.raises(ValueError, match=what) as e:
+            check_artifact_dest(bad)
+        assert str(bad) in str(e.value)
+
+
+def test_annotate_refuses_an_out_folder_it_would_wipe(tmp_path):
+    """`annotate --out DIR` on a folder of other files exits 2 with the message and leaves the files alone."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from dynopets.config import load_params
+    from dynopets.sim.simulate import simulate_session
+
+    root = Path(__file__).resolve().parents[1]
+    sess = simulate_session(tmp_path / "s", load_params().sim.model_copy(update={"width": 160, "height": 120}), frames=6, seed=4,
+                            object_name="mug")
+    doc = yaml.safe_load((root / "params.yaml").read_text())
+    doc["flow"]["cache_dir"] = str(tmp_path / "cache")
+    pf = tmp_path / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc, sort_keys=False))
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    r = subprocess.run([sys.executable, "-m", "dynopets", "annotate", str(sess), "--params", str(pf), "--out", str(mine)],
+                       capture_output=True, text=True, timeout=600, cwd=root)
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert "holds no earlier annotation" in " ".join(r.stderr.split()) and "Traceback" not in r.stderr, r.stderr[-3000:]
+    assert (mine / "notes.txt").read_text() == "keep me" and sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    assert not (tmp_path / "cache" / "store").exists()  # refused before any stage ran
