@@ -123,7 +123,7 @@ def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
     scan, _ = _scan(tmp_path)
     out = tmp_path / "out"
     out.mkdir()
-    (out / "old.txt").write_text("previous result")
+    (out / "model.obj").write_text("previous result")  # an earlier output of the same command
     from dynopets.cad.canonicalize import canonicalize
     from dynopets.cad.config import CadParams
     from dynopets.cad.outputs import write_outputs
@@ -132,5 +132,5 @@ def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
     res = canonicalize(load_mesh(scan), "mug", p)
     with pytest.raises(RuntimeError):
         write_outputs(res, out, p)
-    assert (out / "old.txt").read_text() == "previous result"  # the previous folder is untouched
+    assert (out / "model.obj").read_text() == "previous result"  # the previous folder is untouched
     assert sorted(x.name for x in tmp_path.iterdir()) == ["in", "out"]

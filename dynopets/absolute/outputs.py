@@ -127,7 +127,7 @@ def write_result(res: SmoothResult, out: str | os.PathLike, plot: bool = True, d
     """
     out = Path(out)
     raw_ok = np.isfinite(res.T_raw[:, 0, 0])
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, replaces=("refined.npz", "refined.tum")) as tmp:
         (tmp / "raw.tum").write_text(format_tum(res.t[raw_ok], res.T_raw[raw_ok]), encoding="utf-8")
         (tmp / "refined.tum").write_text(format_tum(res.t, res.T_refined), encoding="utf-8")
         buf = io.BytesIO()

@@ -166,7 +166,7 @@ def write_outputs(res: CanonResult, out: str | os.PathLike, p: CadParams, rrd: b
     if source_path is not None and Path(source_path).is_file():
         sha = hashlib.sha256(Path(source_path).read_bytes()).hexdigest()
     out = Path(out)
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, replaces=("models_info.json", "model.obj")) as tmp:
         write_obj(res.mesh, tmp / "model.obj", "model")
         nocs = replace(res.mesh, vertices=res.mesh.vertices * res.nocs_scale)
         write_obj(nocs, tmp / "model_nocs.obj", "model_nocs", texture_name="model_texture")

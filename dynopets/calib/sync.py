@@ -205,7 +205,7 @@ def write_sync(out: str | os.PathLike, res: SyncResult, source: dict | None = No
     from dynopets.calib.plots import plot_sync
 
     out = Path(out)
-    with atomic_dir(out) as tmp:  # the folder appears complete or not at all
+    with atomic_dir(out, replaces=("sync.json",)) as tmp:  # the folder appears complete or not at all
         atomic_write_text(tmp / "sync.json", json.dumps(res.summary() | {"source": jsonable(source or {})}, indent=2, allow_nan=False) + "\n")
         rows = ["frame,t_device,t_mocap,valid,x,y,z,qx,qy,qz,qw"]
         tum = pose_to_tum_row(res.T_c2m)

@@ -87,8 +87,23 @@ def atomic_write_text(dest: str | os.PathLike, text: str) -> Path:
     return atomic_write_bytes(dest, text.encode("utf-8"))
 
 
+def check_replaceable(dest: str | os.PathLike, replaces: tuple[str, ...]) -> None:
+    """Raise ``FileExistsError`` unless ``dest`` is missing, empty, or holds one of ``replaces`` (see :func:`atomic_dir`).
+
+    No check when ``replaces`` is empty.
+    """
+    dest = Path(dest)
+    if not replaces or (not dest.exists() and not dest.is_symlink()):
+        return
+    if not dest.is_dir():
+        raise FileExistsError(f"{dest}: exists and is not a folder; choose another output folder")
+    if any(dest.iterdir()) and not any((dest / name).exists() for name in replaces):
+        raise FileExistsError(f"{dest}: the output folder is not empty and is no earlier output of this command (no "
+                              f"{' or '.join(replaces)}); it would be replaced as a whole: choose an empty or new folder")
+
+
 @contextlib.contextmanager
-def atomic_dir(dest: str | os.PathLike, overwrite: bool = True) -> Iterator[Path]:
+def atomic_dir(dest: str | os.PathLike, overwrite: bool = True, replaces: tuple[str, ...] = ()) -> Iterator[Path]:
     """Build a folder under a temporary name; rename it onto ``dest`` on success.
 
     Parameters
@@ -98,6 +113,10 @@ def atomic_dir(dest: str | os.PathLike, overwrite: bool = True) -> Iterator[Path
     overwrite : bool
         Replace an existing ``dest``. If False and it exists, raise
         ``FileExistsError`` before doing any work.
+    replaces : tuple of str
+        For a folder the user names: an existing, non-empty ``dest`` is replaced only if it holds
+        one of these names (an earlier output of the same writer); anything else raises
+        ``FileExistsError`` before any work, so ``--out ~/data`` is never deleted. Empty: no check.
 
     Yields
     ------
@@ -107,6 +126,7 @@ def atomic_dir(dest: str | os.PathLike, overwrite: bool = True) -> Iterator[Path
     dest = Path(dest)
     if dest.exists() and not overwrite:
         raise FileExistsError(f"{dest} exists; pass overwrite to replace it")
+    check_replaceable(dest, replaces)
     dest.parent.mkdir(parents=True, exist_ok=True)
     for stale in dest.parent.glob(f".{dest.name}.*.partial"):
         shutil.rmtree(stale, ignore_errors=True)  # left by a killed writer of the same destination

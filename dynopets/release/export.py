@@ -283,7 +283,7 @@ def export_release(
     failed = dict(failed or {})
     ids = assign_scene_ids(sequences)
     results = []
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, replaces=("manifest.json",)) as tmp:
         for seq, sid in zip(sequences, ids):
             name = safe_name(seq)
             try:

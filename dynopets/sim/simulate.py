@@ -104,7 +104,7 @@ def simulate_session(out: str | os.PathLike, p: SimParams, frames: int | None = 
     if not force and dfile.exists() and (out / "session.yaml").exists() and dfile.read_text().strip() == digest:
         return out
     # BLAS threads only slow down the many small (N, 3) @ (3, 3) products (up to 50x on a loaded machine)
-    with atomic_dir(out) as tmp, threadpool_limits(1, user_api="blas"):
+    with atomic_dir(out, replaces=("session.yaml",)) as tmp, threadpool_limits(1, user_api="blas"):
         _build(tmp, out.name, p, n, seed, obj_name, mesh, kind, validation, progress)
         atomic_write_text(tmp / DIGEST_FILE, digest + "\n")
     return out
