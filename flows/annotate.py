@@ -15,7 +15,7 @@ import logging
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from prefect import flow
 from prefect.futures import as_completed
@@ -58,6 +58,10 @@ def _source(choice: str, imported: str | None, name: str) -> str:
     return choice
 
 
+#: called as ``listener(stage, folder)`` each time a stage of a run is done (the CLI prints its progress lines)
+STAGE_DONE: list[Callable[[str, Path], None]] = []
+
+
 @flow(name="annotate_session", flow_run_name=_run_name, task_runner=ThreadPoolTaskRunner(max_workers=2), log_prints=True)
 def annotate_session(session: Path, out: Path | None = None, params_file: Path | None = None, calibration: Path | None = None,
                      calibration_session: Path | None = None) -> Path:
@@ -91,6 +95,8 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
         folder = fut.result()
         compute = stage_timing(folder)
         timing[name] = {"wall_s": round(time.perf_counter() - t0, 3), "compute_s": None if compute is None else round(compute, 3)}
+        for listener in STAGE_DONE:
+            listener(name, folder)
         return folder
 
     def run(name: str, fut) -> Path:

@@ -191,6 +191,15 @@ def stage_task(name: str, version: str = "1", **task_kwargs: Any) -> Callable[[C
     return deco
 
 
+def stage_built_since(folder: Path, since: float) -> bool:
+    """True if the stage folder was built at or after ``since`` (Unix time), by this run or its pre-build."""
+    p = Path(folder) / TIMING
+    try:
+        return float(json.loads(p.read_text())["ended"]) >= since
+    except (OSError, ValueError, KeyError):
+        return False
+
+
 def stage_timing(folder: Path) -> float | None:
     """Compute time (s) recorded when a stage folder was built, or None."""
     p = Path(folder) / TIMING

@@ -74,7 +74,17 @@ def test_flow_artifacts_and_cache(sim_session, tmp_path):
     pre = _stage_dirs(cache)
     assert set(pre) == {"check", "tracks", "absolute"} and all(len(v) == 1 for v in pre.values()), pre
     stamps = {k: (cache / "store" / k / next(iter(v)) / ".timing.json").read_text() for k, v in pre.items()}
-    dest = annotate_session(session=sim_session, params_file=p1)
+    from flows.annotate import STAGE_DONE
+
+    done: list = []
+    STAGE_DONE.append(lambda name, folder: done.append((name, Path(folder))))
+    try:
+        dest = annotate_session(session=sim_session, params_file=p1)
+    finally:
+        STAGE_DONE.pop()
+    # the CLI's progress lines: each stage once, with its folder
+    assert sorted(n for n, _ in done) == sorted(["check", "cad", "tracks", "absolute", "edges", "smooth", "fuse", "diagnostics"]), done
+    assert all((f / ".complete").exists() for _, f in done)
     for k, v in pre.items():
         assert _stage_dirs(cache)[k] == v
         assert (cache / "store" / k / next(iter(v)) / ".timing.json").read_text() == stamps[k], f"the flow rebuilt {k}"
@@ -198,6 +208,7 @@ def test_ctrl_c_stops_everything_and_says_how_to_resume(sim_session, tmp_path):
     flat = " ".join(text.split())
     assert "interrupted:" in flat and str((cache / "store").resolve()) in flat and "resumes" in flat, text[-3000:]
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text[-3000:]  # neither the flow's nor a worker's
+    assert "done check" in flat, text[-3000:]  # the progress lines of the stages done before the interrupt
     assert not out.exists(), "an interrupted run must not leave an artifact folder"
     for _ in range(50):  # the server and the workers were stopped before the process exited
         try:

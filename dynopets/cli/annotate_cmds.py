@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -46,12 +47,22 @@ def register(app: typer.Typer) -> None:
         params: Optional[Path] = PARAMS_OPTION,
     ) -> None:
         """Annotate a capture session: absolute + relative poses fused in a pose graph, with diagnostics."""
+        t_start = time.time()
         p = get_params(params)
         os.environ.setdefault("DYNOPETS_CACHE_DIR", str(Path(p.flow.cache_dir).resolve()))
         from tasks import _server
 
         _server.start_early()  # the local Prefect API boots on the other core while the pipeline imports
-        from flows.annotate import run_annotate
+        from flows.annotate import STAGE_DONE, run_annotate
+        from tasks.cache import stage_built_since, stage_timing
+
+        def progress(stage: str, folder: Path) -> None:  # one line per stage as it is done
+            built = stage_built_since(folder, t_start)
+            took = stage_timing(folder)
+            what = f"{took:.1f} s" if built and took is not None else "cached"
+            console.print(f"  [green]done[/] {stage:<12} {what}", highlight=False)
+
+        STAGE_DONE.append(progress)
 
         try:
             dest = run_annotate(session=session, out=out, params_file=params, calibration=calibration,
