@@ -247,6 +247,7 @@ calib:
     robust_scale_deg: 0.5
     weight_by_inliers: true
     min_peak_ratio: 1.2
+    workers: 2               # processes computing the VO's frame features (the pool of the relative edges; the result does not depend on it)
   # masked RGB-D visual odometry used by sync
   vo:
     detector: sift

@@ -116,3 +116,24 @@ def test_masked_vo_on_rendered_frames(tmp_path):
     er = rot_angle_deg(np.swapaxes(G[:, :3, :3], 1, 2) @ rel.T[:, :3, :3])
     et = np.linalg.norm(G[:, :3, 3] - rel.T[:, :3, 3], axis=1)
     assert np.median(er) < 0.15 and np.median(et) < 0.005
+
+
+def test_vo_features_on_workers_give_the_same_pairs(tmp_path):
+    """The frames' features from two worker processes, streamed in order: the same relative motions, bit for bit,
+    as computing them in this process."""
+    from dynopets.calib.sync import vo_pairs
+    from dynopets.io.procpool import shutdown_pools
+    from dynopets.session import Session
+
+    make_capture_session(tmp_path / "s", n_frames=12, offset=0.0, seed=5)
+    s = Session(tmp_path / "s")
+    out = {}
+    try:
+        for w in (1, 2):
+            out[w] = vo_pairs(s, CalibParams(sync=SyncParams(pair_lags=[1, 4], workers=w)), seed=7)
+    finally:
+        shutdown_pools()
+    a, b = out[1], out[2]
+    assert len(a.i) >= 11
+    for f in ("i", "j", "T", "n_inliers"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)

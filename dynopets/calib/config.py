@@ -88,6 +88,7 @@ class SyncParams(Section):
     weight_by_inliers: bool = Field(
         True, description="weight each VO pair's rotation residual by its inlier count (information ~ n; normalised to median 1)")
     min_peak_ratio: float = Field(1.2, gt=1, description="correlation peak over the best secondary peak below this = ambiguous (warning)")
+    workers: int = Field(2, ge=1, description="processes computing the VO's frame features (the result does not depend on it)")
 
 
 class VOParams(Section):

@@ -29,13 +29,13 @@ from threadpoolctl import threadpool_limits
 
 from dynopets.calib.calib_session import progress_bar
 from dynopets.calib.config import CalibParams
-from dynopets.calib.depth_registration import register_depth
 from dynopets.calib.errors import CalibError
 from dynopets.calib.handeye import jsonable, stats
 from dynopets.calib.mocap_smooth import smooth_poses
 from dynopets.calib.offset_refine import refine_offset
 from dynopets.calib.timesync import CoarseOffset, RelRotations, clean_stream, coarse_offset
-from dynopets.calib.vo import frame_features, make_detector, relative_pose
+from dynopets.calib.vo import relative_pose
+from dynopets.calib.vo_stream import feature_stream
 from dynopets.geometry import interpolate_poses, inv_T, pose_to_tum_row, rot_angle_deg
 from dynopets.io import atomic_dir, atomic_write_text, write_tum
 from dynopets.session import Session
@@ -97,20 +97,20 @@ class SyncResult:
 
 
 def vo_pairs(session: Session, params: CalibParams, seed: int = 0, progress: bool = False) -> RelPoses:
-    """Masked VO relative motions of a session for all frame pairs ``(i, i + lag)``."""
+    """Masked VO relative motions of a session for all frame pairs ``(i, i + lag)``.
+
+    The frames' features come from ``calib.sync.workers`` processes (:mod:`dynopets.calib.vo_stream`); the
+    pairs are solved here in frame order with one generator, so the result does not depend on it.
+    """
     vp, lags = params.vo, params.sync.pair_lags
-    det = make_detector(vp)
     rng = np.random.default_rng(seed)
-    m = session.meta.sensor
-    size = (m.rgb.height, m.rgb.width)
     feats: dict[int, object] = {}
     out_i, out_j, out_T, out_n = [], [], [], []
     N = session.n_frames
     with progress_bar(progress) as bar:
         task = bar.add_task("visual odometry", total=N) if bar else None
-        for j in range(N):
-            dc = register_depth(session.depth(j), session.K_depth, session.T_d2c, session.K_rgb, size, params.registration)
-            feats[j] = frame_features(session.rgb(j), dc, session.K_rgb, session.mask(j), vp, det)
+        for j, fj in enumerate(feature_stream(session, params, params.sync.workers)):
+            feats[j] = fj
             for L in lags:
                 i = j - L
                 if i < 0:
