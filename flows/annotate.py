@@ -85,7 +85,7 @@ def annotate_session(session: Path, out: Path | None = None, params_file: Path |
     meta = _annotatable_meta(session)
     first = first_stages(session, P, meta)
     store = first["check"]["store"]
-    dest = Path(out) if out is not None else Path(P.flow.artifacts_dir) / meta.name
+    dest = _artifact_dest(out, P, meta)
     check_artifact_dest(dest)  # before any stage runs: the export replaces it as a whole
     t_start = time.perf_counter()
     since_process_start = _since_process_start()
@@ -161,6 +161,11 @@ def _annotatable_meta(session: Path) -> Any:
     if meta.object is None:
         raise ValueError(f"{session}/session.yaml: no object block; annotate needs the object and its scan")
     return meta
+
+
+def _artifact_dest(out: Path | None, P: Any, meta: Any) -> Path:
+    """The run's artifact folder: ``out``, else ``<flow.artifacts_dir>/<session name>``."""
+    return Path(out) if out is not None else Path(P.flow.artifacts_dir) / meta.name
 
 
 def _sources(P: Any, meta: Any) -> tuple[str, str]:
@@ -284,7 +289,7 @@ def run_annotate(session: Path, out: Path | None = None, params_file: Path | Non
     P = load_params(params_file)
     root = Path(session).resolve()
     meta = _annotatable_meta(root)  # a session that cannot be read fails here, not in a flow run
-    check_artifact_dest(Path(out) if out is not None else Path(P.flow.artifacts_dir) / meta.name)  # and so does a bad --out
+    check_artifact_dest(_artifact_dest(out, P, meta))  # and so does a bad --out
     _prebuild(root, P)
     _server.wait(while_waiting=_warm_up())
     fl = annotate_session.with_options(task_runner=ThreadPoolTaskRunner(max_workers=P.flow.task_threads))

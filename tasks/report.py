@@ -139,21 +139,21 @@ def check_artifact_dest(dest: Path) -> None:
         ``dest`` is a file, or a non-empty folder without an annotation's ``report.json``; the
         message names it and the fix.
     """
-    dest = Path(dest)
-    if not dest.exists() and not dest.is_symlink():
-        return
-    if not dest.is_dir():
+    from dynopets.io.atomic import replace_refusal
+
+    def is_annotation(d: Path) -> bool:
+        try:
+            rep = json.loads((d / "report.json").read_text())
+        except (OSError, ValueError):
+            return False
+        return isinstance(rep, dict) and {"session", "n_frames", "timing"} <= rep.keys()
+
+    why = replace_refusal(dest, is_annotation)
+    if why == "file":
         raise ValueError(f"{dest}: the artifact folder (--out) exists and is not a folder; choose another --out")
-    if not any(dest.iterdir()):
-        return
-    try:
-        rep = json.loads((dest / "report.json").read_text())
-        if isinstance(rep, dict) and {"session", "n_frames", "timing"} <= rep.keys():
-            return
-    except (OSError, ValueError):
-        pass
-    raise ValueError(f"{dest}: the artifact folder (--out) is not empty and holds no earlier annotation (report.json); "
-                     "it would be replaced as a whole: choose an empty or new folder")
+    if why == "foreign":
+        raise ValueError(f"{dest}: the artifact folder (--out) is not empty and holds no earlier annotation (report.json); "
+                         "it would be replaced as a whole: choose an empty or new folder")
 
 
 def export_artifacts(dest: Path, session: Path, stages: dict[str, Path | None], timing: dict, params_digest: str) -> Path:

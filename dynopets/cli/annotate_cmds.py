@@ -63,7 +63,6 @@ def register(app: typer.Typer) -> None:
             console.print(f"  [green]done[/] {stage:<12} {what}", highlight=False)
 
         STAGE_DONE.append(progress)
-
         try:
             dest = run_annotate(session=session, out=out, params_file=params, calibration=calibration,
                                 calibration_session=calibration_session)
@@ -72,6 +71,8 @@ def register(app: typer.Typer) -> None:
                           f"{Path(p.flow.cache_dir).resolve() / 'store'}, and the same command resumes from them (the artifact "
                           "folder is only ever written whole)", highlight=False)
             raise
+        finally:
+            STAGE_DONE.remove(progress)  # a second command in this process (tests, notebooks) prints its own lines only
         report = json.loads((Path(dest) / "report.json").read_text())
         print_accuracy(report)
         for stage, notes in report.get("notes", {}).items():

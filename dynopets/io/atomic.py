@@ -11,7 +11,7 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
@@ -87,17 +87,30 @@ def atomic_write_text(dest: str | os.PathLike, text: str) -> Path:
     return atomic_write_bytes(dest, text.encode("utf-8"))
 
 
+def replace_refusal(dest: str | os.PathLike, owned: Callable[[Path], bool]) -> str | None:
+    """Why a folder the user named must not be replaced as a whole: ``"file"`` (it is not a folder),
+    ``"foreign"`` (not empty, and ``owned(dest)`` is false), or None (missing, empty, or owned)."""
+    dest = Path(dest)
+    if not dest.exists() and not dest.is_symlink():
+        return None
+    if not dest.is_dir():
+        return "file"
+    if not any(dest.iterdir()) or owned(dest):
+        return None
+    return "foreign"
+
+
 def check_replaceable(dest: str | os.PathLike, replaces: tuple[str, ...]) -> None:
     """Raise ``FileExistsError`` unless ``dest`` is missing, empty, or holds one of ``replaces`` (see :func:`atomic_dir`).
 
     No check when ``replaces`` is empty.
     """
-    dest = Path(dest)
-    if not replaces or (not dest.exists() and not dest.is_symlink()):
+    if not replaces:
         return
-    if not dest.is_dir():
+    why = replace_refusal(dest, lambda d: any((d / name).exists() for name in replaces))
+    if why == "file":
         raise FileExistsError(f"{dest}: exists and is not a folder; choose another output folder")
-    if any(dest.iterdir()) and not any((dest / name).exists() for name in replaces):
+    if why == "foreign":
         raise FileExistsError(f"{dest}: the output folder is not empty and is no earlier output of this command (no "
                               f"{' or '.join(replaces)}); it would be replaced as a whole: choose an empty or new folder")
 
